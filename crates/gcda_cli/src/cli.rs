@@ -1,0 +1,36 @@
+//! The command-line grammar (clap derive). Help text here is the user documentation.
+
+use clap::{Parser, Subcommand};
+
+/// gcda: goal-conditioned dual-action imitation learning for dual-arm robots.
+///
+/// Record demonstrations (in the built-in simulator or imported from LeRobot), annotate global/local
+/// actions, train every network a subtask needs, run Algorithm 1 on a robot, evaluate.
+#[derive(Debug, Parser)]
+#[command(name = "gcda", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// More log output (-v info, -vv debug). `GCDA_LOG` overrides (tracing filter syntax).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Top-level subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// List tasks and their subtasks with the paper's Table I columns.
+    Tasks(crate::commands::tasks::TasksArgs),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+}

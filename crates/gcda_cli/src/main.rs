@@ -1,0 +1,13 @@
+//! The `gcda` binary: parse the command line, run it, map the error to a message and an exit code.
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match gcda_cli::run(std::env::args_os()) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
