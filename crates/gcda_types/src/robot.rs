@@ -6,10 +6,12 @@
 
 use crate::sensors::Observation;
 use crate::state::{Action, BimanualState};
+use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 /// One command to the robot for the current control tick.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", content = "target", rename_all = "snake_case")]
 pub enum Command {
     /// Move both end-effectors (and grippers) to an absolute target state (global action).
     PoseTarget(BimanualState),

@@ -139,6 +139,68 @@ impl RgbImage {
         self.data[i..i + 3].copy_from_slice(&rgb);
     }
 
+    /// A copy of the `width x height` window whose top-left corner is `(x0, y0)`. Parts of the
+    /// window outside the image are black (callers normally clamp the window first, see
+    /// [`crate::VisionPreset::fovea_origin_px`]).
+    pub fn crop(&self, x0: u32, y0: u32, width: u32, height: u32) -> RgbImage {
+        let mut out = RgbImage::black(width, height);
+        for y in 0..height {
+            let sy = y0 + y;
+            if sy >= self.height {
+                break;
+            }
+            let x_end = (x0 + width).min(self.width);
+            if x0 >= x_end {
+                break;
+            }
+            let src = ((sy * self.width + x0) * 3) as usize;
+            let n = ((x_end - x0) * 3) as usize;
+            let dst = (y * width * 3) as usize;
+            out.data[dst..dst + n].copy_from_slice(&self.data[src..src + n]);
+        }
+        out
+    }
+
+    /// Downscales by area averaging (box filter) to `width x height`, the way a camera's raw image
+    /// becomes the global image. Exact when the factors are integers (1280x720 -> 128x72,
+    /// 512x288 -> 128x72); otherwise each output pixel averages the source pixels whose centres fall
+    /// inside it.
+    pub fn resize_area(&self, width: u32, height: u32) -> RgbImage {
+        let mut out = RgbImage::black(width, height);
+        if width == 0 || height == 0 || self.width == 0 || self.height == 0 {
+            return out;
+        }
+        let span = |o: u32, n_out: u32, n_in: u32| {
+            let a = (o as u64 * n_in as u64 / n_out as u64) as u32;
+            let b = (((o + 1) as u64 * n_in as u64).div_ceil(n_out as u64) as u32)
+                .max(a + 1)
+                .min(n_in);
+            (a, b)
+        };
+        for oy in 0..height {
+            let (y0, y1) = span(oy, height, self.height);
+            for ox in 0..width {
+                let (x0, x1) = span(ox, width, self.width);
+                let mut acc = [0u32; 3];
+                for y in y0..y1 {
+                    let row = ((y * self.width) * 3) as usize;
+                    for x in x0..x1 {
+                        let i = row + (x * 3) as usize;
+                        acc[0] += self.data[i] as u32;
+                        acc[1] += self.data[i + 1] as u32;
+                        acc[2] += self.data[i + 2] as u32;
+                    }
+                }
+                let n = (y1 - y0) * (x1 - x0);
+                let i = ((oy * width + ox) * 3) as usize;
+                for (dst, sum) in out.data[i..i + 3].iter_mut().zip(acc) {
+                    *dst = ((sum + n / 2) / n) as u8;
+                }
+            }
+        }
+        out
+    }
+
     /// True when every byte is zero (a dead camera frame).
     pub fn is_all_zero(&self) -> bool {
         self.data.iter().all(|&b| b == 0)
@@ -159,4 +221,52 @@ pub struct Observation {
     pub state: BimanualState,
     /// Right-wrist force/torque.
     pub force_torque: ForceTorque,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(w: u32, h: u32) -> RgbImage {
+        let data = (0..h)
+            .flat_map(|y| (0..w).flat_map(move |x| [x as u8, y as u8, 7]))
+            .collect();
+        RgbImage::from_raw(w, h, data).unwrap()
+    }
+
+    #[test]
+    fn crop_takes_the_window() {
+        let img = ramp(16, 8);
+        let c = img.crop(4, 2, 4, 3);
+        assert_eq!((c.width, c.height), (4, 3));
+        assert_eq!(c.pixel(0, 0), Some([4, 2, 7]));
+        assert_eq!(c.pixel(3, 2), Some([7, 4, 7]));
+        // Outside the source: black.
+        assert_eq!(img.crop(14, 0, 4, 1).pixel(3, 0), Some([0, 0, 0]));
+    }
+
+    #[test]
+    fn resize_area_averages_blocks() {
+        let img = ramp(8, 4);
+        let r = img.resize_area(2, 1);
+        // Left block: x 0..4 -> mean 1.5 -> rounds to 2; y 0..4 -> mean 1.5 -> 2.
+        assert_eq!(r.pixel(0, 0), Some([2, 2, 7]));
+        assert_eq!(r.pixel(1, 0), Some([6, 2, 7]));
+        assert_eq!(img.resize_area(8, 4), img);
+    }
+
+    #[test]
+    fn gaze_roundtrip_and_error() {
+        let g = Gaze {
+            left_px: [1.0, 2.0],
+            right_px: [3.0, 4.0],
+        };
+        assert_eq!(Gaze::decode(&g.encode()).unwrap(), g);
+        let h = Gaze {
+            left_px: [4.0, 6.0],
+            right_px: [3.0, 4.0],
+        };
+        assert!((g.error_px(&h) - 2.5).abs() < 1e-6);
+        assert!(Gaze::decode(&[0.0, f32::NAN, 0.0, 0.0]).is_err());
+    }
 }
