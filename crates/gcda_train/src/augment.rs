@@ -1,0 +1,263 @@
+//! Image augmentation of the paper's appendix ("Data augmentation"): random brightness, contrast,
+//! saturation and hue, and random erasing (Zhong et al., "Random Erasing Data Augmentation").
+//!
+//! The paper gives no magnitudes; the defaults are torchvision's common `ColorJitter(0.2, 0.2, 0.2,
+//! 0.05)` and Zhong et al.'s erasing settings (p = 0.5, area 2-33 %, aspect 0.3-3.3, random-value
+//! fill). Photometric jitter is the same for both eyes (one camera, one exposure); erasing is drawn
+//! independently per eye (an occluder is not at the same pixels in both views). Jitter is applied in
+//! a fixed order (brightness, contrast, saturation, hue) so a seed fully determines the result. Hue is
+//! rotated in the YIQ chroma plane, which matches an HSV hue shift closely for small angles and
+//! keeps luma unchanged.
+//!
+//! Every sample gets its own RNG from [`sample_seed`]`(run seed, epoch, index)`, so augmentation
+//! is identical whichever loader thread decodes the sample.
+
+use gcda_types::{RgbImage, StereoImage};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Augmentation magnitudes (0 disables a transform).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AugmentConfig {
+    /// Brightness factor drawn from `[1 - b, 1 + b]`.
+    pub brightness: f32,
+    /// Contrast factor drawn from `[1 - c, 1 + c]`.
+    pub contrast: f32,
+    /// Saturation factor drawn from `[1 - s, 1 + s]`.
+    pub saturation: f32,
+    /// Hue shift drawn from `[-h, h]`, in turns (1.0 = full circle; at most 0.5).
+    pub hue: f32,
+    /// Probability of erasing one rectangle per eye.
+    pub erase_prob: f32,
+    /// Erased area as a fraction of the image, `[min, max]`.
+    pub erase_area: [f32; 2],
+    /// Aspect ratio (height / width) of the erased rectangle, `[min, max]`, sampled log-uniformly.
+    pub erase_aspect: [f32; 2],
+}
+
+impl Default for AugmentConfig {
+    fn default() -> Self {
+        Self {
+            brightness: 0.2,
+            contrast: 0.2,
+            saturation: 0.2,
+            hue: 0.05,
+            erase_prob: 0.5,
+            erase_area: [0.02, 0.33],
+            erase_aspect: [0.3, 3.3],
+        }
+    }
+}
+
+impl AugmentConfig {
+    /// No augmentation (validation, inference).
+    pub fn none() -> Self {
+        Self {
+            brightness: 0.0,
+            contrast: 0.0,
+            saturation: 0.0,
+            hue: 0.0,
+            erase_prob: 0.0,
+            erase_area: [0.0, 0.0],
+            erase_aspect: [1.0, 1.0],
+        }
+    }
+}
+
+/// The per-sample seed: a SplitMix64 mix of the run seed, the epoch and the sample index.
+pub fn sample_seed(run_seed: u64, epoch: u64, index: u64) -> u64 {
+    let mut z =
+        run_seed ^ epoch.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Augments a stereo pair (and, with the same jitter, any extra pairs of the same sample such as
+/// global and foveated images) in place.
+pub fn augment_stereo(images: &mut [&mut StereoImage], config: &AugmentConfig, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let jitter = Jitter::draw(config, &mut rng);
+    for pair in images.iter_mut() {
+        for img in [&mut pair.left, &mut pair.right] {
+            jitter.apply(img);
+            if config.erase_prob > 0.0 && rng.random::<f32>() < config.erase_prob {
+                erase(img, config, &mut rng);
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Jitter {
+    brightness: f32,
+    contrast: f32,
+    saturation: f32,
+    hue_turns: f32,
+}
+
+fn factor(rng: &mut ChaCha8Rng, m: f32) -> f32 {
+    if m > 0.0 {
+        rng.random_range((1.0 - m).max(0.0)..=1.0 + m)
+    } else {
+        1.0
+    }
+}
+
+impl Jitter {
+    fn draw(c: &AugmentConfig, rng: &mut ChaCha8Rng) -> Self {
+        let brightness = factor(rng, c.brightness);
+        let contrast = factor(rng, c.contrast);
+        let saturation = factor(rng, c.saturation);
+        let h = c.hue.clamp(0.0, 0.5);
+        let hue_turns = if h > 0.0 { rng.random_range(-h..=h) } else { 0.0 };
+        Self {
+            brightness,
+            contrast,
+            saturation,
+            hue_turns,
+        }
+    }
+
+    fn is_identity(&self) -> bool {
+        self.brightness == 1.0 && self.contrast == 1.0 && self.saturation == 1.0 && self.hue_turns == 0.0
+    }
+
+    fn apply(&self, img: &mut RgbImage) {
+        if self.is_identity() || img.data.is_empty() {
+            return;
+        }
+        let luma = |p: [f32; 3]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+        // Contrast blends towards the mean luma of the brightness-adjusted image.
+        let n = (img.data.len() / 3) as f32;
+        let mean = img
+            .data
+            .chunks_exact(3)
+            .map(|p| luma([p[0] as f32, p[1] as f32, p[2] as f32]) * self.brightness)
+            .sum::<f32>()
+            / n;
+        let (sin_h, cos_h) = (self.hue_turns * std::f32::consts::TAU).sin_cos();
+        for p in img.data.chunks_exact_mut(3) {
+            let mut c = [p[0] as f32, p[1] as f32, p[2] as f32].map(|v| v * self.brightness);
+            c = c.map(|v| mean + self.contrast * (v - mean));
+            let g = luma(c);
+            c = c.map(|v| g + self.saturation * (v - g));
+            if self.hue_turns != 0.0 {
+                // RGB -> YIQ, rotate (I, Q), back.
+                let y = luma(c);
+                let i = 0.596 * c[0] - 0.274 * c[1] - 0.322 * c[2];
+                let q = 0.211 * c[0] - 0.523 * c[1] + 0.312 * c[2];
+                let (i2, q2) = (i * cos_h - q * sin_h, i * sin_h + q * cos_h);
+                c = [
+                    y + 0.956 * i2 + 0.621 * q2,
+                    y - 0.272 * i2 - 0.647 * q2,
+                    y - 1.106 * i2 + 1.703 * q2,
+                ];
+            }
+            for (dst, v) in p.iter_mut().zip(c) {
+                *dst = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+fn erase(img: &mut RgbImage, c: &AugmentConfig, rng: &mut ChaCha8Rng) {
+    let (w, h) = (img.width as f32, img.height as f32);
+    // Zhong et al.: try a few times to fit a rectangle of the drawn area and aspect.
+    for _ in 0..10 {
+        let area = rng.random_range(c.erase_area[0]..=c.erase_area[1].max(c.erase_area[0])) * w * h;
+        let (lo, hi) = (
+            c.erase_aspect[0].ln(),
+            c.erase_aspect[1].max(c.erase_aspect[0]).ln(),
+        );
+        let aspect = rng.random_range(lo..=hi).exp();
+        let eh = (area * aspect).sqrt().round() as u32;
+        let ew = (area / aspect).sqrt().round() as u32;
+        if ew == 0 || eh == 0 || ew >= img.width || eh >= img.height {
+            continue;
+        }
+        let x0 = rng.random_range(0..=img.width - ew);
+        let y0 = rng.random_range(0..=img.height - eh);
+        for y in y0..y0 + eh {
+            for x in x0..x0 + ew {
+                let rgb = [rng.random::<u8>(), rng.random::<u8>(), rng.random::<u8>()];
+                img.put_pixel(x as i64, y as i64, rgb);
+            }
+        }
+        return;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene() -> StereoImage {
+        let data: Vec<u8> = (0..72u32)
+            .flat_map(|y| (0..128u32).flat_map(move |x| [(x * 2) as u8, (y * 3) as u8, 120]))
+            .collect();
+        let img = RgbImage::from_raw(128, 72, data).unwrap();
+        StereoImage::new(img.clone(), img)
+    }
+
+    #[test]
+    fn same_seed_same_result_other_seed_differs() {
+        let (mut a, mut b, mut c) = (scene(), scene(), scene());
+        let cfg = AugmentConfig::default();
+        augment_stereo(&mut [&mut a], &cfg, sample_seed(1, 0, 5));
+        augment_stereo(&mut [&mut b], &cfg, sample_seed(1, 0, 5));
+        augment_stereo(&mut [&mut c], &cfg, sample_seed(1, 1, 5));
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, scene());
+    }
+
+    #[test]
+    fn none_is_identity() {
+        let mut a = scene();
+        augment_stereo(&mut [&mut a], &AugmentConfig::none(), 3);
+        assert_eq!(a, scene());
+    }
+
+    #[test]
+    fn brightness_only_scales_and_hue_keeps_luma() {
+        let mut cfg = AugmentConfig::none();
+        cfg.brightness = 0.5;
+        let mut a = scene();
+        augment_stereo(&mut [&mut a], &cfg, 11);
+        let ratio = a.left.data[3 * 50 + 2] as f32 / 120.0; // blue channel is constant 120
+        assert!((0.5..=1.5).contains(&ratio) && (ratio - 1.0).abs() > 1e-3);
+        // Both eyes got the same jitter.
+        assert_eq!(a.left, a.right);
+
+        let mut cfg = AugmentConfig::none();
+        cfg.hue = 0.5;
+        let mut h = scene();
+        augment_stereo(&mut [&mut h], &cfg, 2);
+        let luma = |p: &[u8]| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+        let i = 3 * (40 * 128 + 60);
+        assert!((luma(&h.left.data[i..i + 3]) - luma(&scene().left.data[i..i + 3])).abs() < 3.0);
+    }
+
+    #[test]
+    fn erasing_changes_a_rectangle_per_eye() {
+        let mut cfg = AugmentConfig::none();
+        cfg.erase_prob = 1.0;
+        cfg.erase_area = [0.1, 0.1];
+        let mut a = scene();
+        augment_stereo(&mut [&mut a], &cfg, 9);
+        let changed = |img: &RgbImage| {
+            img.data
+                .chunks_exact(3)
+                .zip(scene().left.data.chunks_exact(3))
+                .filter(|(x, y)| x != y)
+                .count()
+        };
+        let (l, r) = (changed(&a.left), changed(&a.right));
+        let expect = (0.1 * 128.0 * 72.0) as usize;
+        assert!(l > expect / 2 && l < expect * 2, "{l} vs {expect}");
+        assert!(r > expect / 2 && r < expect * 2);
+        assert_ne!(a.left, a.right);
+    }
+}

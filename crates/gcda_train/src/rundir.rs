@@ -1,0 +1,225 @@
+//! The run directory of `gcda train`: everything needed to know what was trained, on what, from
+//! which code, and how it went.
+//!
+//! ```text
+//! RUN/
+//!   manifest.json        config, dataset path + fingerprint, git commit, seed, gcda version
+//!   metrics.csv          network,epoch,step,split,metric,value
+//!   curves/<net>_<metric>.png
+//!   <net>/{best,last}/   checkpoints (safetensors + config JSON)
+//!   summary.json         final validation metrics
+//! ```
+//! Every file is written atomically (temporary sibling, fsync, rename, fsync of the directory).
+
+use crate::error::{Result, TrainError, io};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The git commit this binary was built from (`-dirty` when the tree had changes).
+pub const GIT_COMMIT: &str = env!("GCDA_GIT_COMMIT");
+
+/// What `manifest.json` records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunManifest {
+    /// gcda version.
+    pub gcda_version: String,
+    /// Git commit of the build.
+    pub git_commit: String,
+    /// Dataset directory as given.
+    pub dataset: PathBuf,
+    /// [`dataset_fingerprint`] of it.
+    pub dataset_fingerprint: String,
+    /// Run seed.
+    pub seed: u64,
+    /// The full training configuration.
+    pub config: serde_json::Value,
+}
+
+/// A run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// Creates `root` for a new run. Refuses a directory that already holds a run (use
+    /// [`RunDir::resume`]), so a finished run is never overwritten by accident.
+    pub fn create(root: impl AsRef<Path>, manifest: &RunManifest) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        let path = root.join("manifest.json");
+        if path.exists() {
+            return Err(TrainError::Invalid {
+                path,
+                field: "manifest.json".into(),
+                message: "a run already exists here; pass --resume to continue it or choose another --out"
+                    .into(),
+            });
+        }
+        std::fs::create_dir_all(root.join("curves")).map_err(io(&root))?;
+        let run = Self { root };
+        let json = serde_json::to_vec_pretty(manifest).map_err(|e| TrainError::Invalid {
+            path: path.clone(),
+            field: "manifest".into(),
+            message: e.to_string(),
+        })?;
+        write_atomic(&path, &json)?;
+        Ok(run)
+    }
+
+    /// Opens an existing run to continue it, checking that it trains on the same dataset with the
+    /// same configuration.
+    pub fn resume(root: impl AsRef<Path>, expected: &RunManifest) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        let path = root.join("manifest.json");
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let found: RunManifest = serde_json::from_str(&text).map_err(|e| TrainError::Invalid {
+            path: path.clone(),
+            field: "manifest".into(),
+            message: e.to_string(),
+        })?;
+        let mismatch = |field: &str, a: String, b: String| TrainError::Invalid {
+            path: path.clone(),
+            field: field.into(),
+            message: format!("the run has {a}, this invocation has {b}; resume needs the same"),
+        };
+        if found.dataset_fingerprint != expected.dataset_fingerprint {
+            return Err(mismatch(
+                "dataset_fingerprint",
+                found.dataset_fingerprint,
+                expected.dataset_fingerprint.clone(),
+            ));
+        }
+        if found.config != expected.config {
+            return Err(mismatch(
+                "config",
+                found.config.to_string(),
+                expected.config.to_string(),
+            ));
+        }
+        if found.seed != expected.seed {
+            return Err(mismatch(
+                "seed",
+                found.seed.to_string(),
+                expected.seed.to_string(),
+            ));
+        }
+        Ok(Self { root })
+    }
+
+    /// The directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// A path inside the run.
+    pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
+        self.root.join(rel)
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary sibling is written and fsynced, renamed over
+/// `path`, and the directory is fsynced, so readers see the old file or the new one, never a torn one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    f.write_all(bytes).map_err(io(&tmp))?;
+    f.sync_all().map_err(io(&tmp))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(io(path))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        // Directory fsync makes the rename durable; not every filesystem supports it.
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// SHA-256 over every file of a dataset directory (sorted relative paths, sizes and contents),
+/// as `sha256:<hex>`. Two datasets with the same fingerprint hold the same bytes.
+pub fn dataset_fingerprint(root: &Path) -> Result<String> {
+    let mut files = Vec::new();
+    collect_files(root, root, &mut files)?;
+    files.sort();
+    let mut h = Sha256::new();
+    for rel in &files {
+        let p = root.join(rel);
+        let bytes = std::fs::read(&p).map_err(io(&p))?;
+        h.update(rel.to_string_lossy().as_bytes());
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(&bytes);
+    }
+    let hex: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok(format!("sha256:{hex}"))
+}
+
+fn collect_files(root: &Path, dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let entry = entry.map_err(io(dir))?;
+        let p = entry.path();
+        let name = entry.file_name();
+        if name.to_string_lossy().starts_with('.') {
+            continue; // temporaries and lock files
+        }
+        let ty = entry.file_type().map_err(io(&p))?;
+        if ty.is_dir() {
+            collect_files(root, &p, out)?;
+        } else if ty.is_file() {
+            out.push(p.strip_prefix(root).unwrap_or(&p).to_path_buf());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(fp: &str) -> RunManifest {
+        RunManifest {
+            gcda_version: "0".into(),
+            git_commit: GIT_COMMIT.into(),
+            dataset: "d".into(),
+            dataset_fingerprint: fp.into(),
+            seed: 1,
+            config: serde_json::json!({"epochs": 3}),
+        }
+    }
+
+    #[test]
+    fn create_refuses_an_existing_run_and_resume_checks_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::create(dir.path(), &manifest("a")).unwrap();
+        assert!(run.path("curves").is_dir());
+        let err = RunDir::create(dir.path(), &manifest("a"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--resume"), "{err}");
+        RunDir::resume(dir.path(), &manifest("a")).unwrap();
+        let err = RunDir::resume(dir.path(), &manifest("b"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("dataset_fingerprint"), "{err}");
+    }
+
+    #[test]
+    fn fingerprint_changes_with_content() {
+        let dir = tempfile::tempdir().unwrap();
+        write_atomic(&dir.path().join("meta/info.json"), b"{}").unwrap();
+        write_atomic(&dir.path().join("data/x.parquet"), b"abc").unwrap();
+        let a = dataset_fingerprint(dir.path()).unwrap();
+        assert_eq!(a, dataset_fingerprint(dir.path()).unwrap());
+        write_atomic(&dir.path().join("data/x.parquet"), b"abd").unwrap();
+        assert_ne!(a, dataset_fingerprint(dir.path()).unwrap());
+        assert!(a.starts_with("sha256:"));
+    }
+}
