@@ -79,6 +79,8 @@ pub enum EndReason {
     NextStep,
     /// A reactive global network reached its predicted goal.
     GoalReached,
+    /// A hand-crafted behaviour (Push*) finished.
+    HandCrafted,
 }
 
 /// Where the subtask stands after a tick.

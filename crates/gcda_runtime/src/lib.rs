@@ -9,6 +9,7 @@
 //! - [`views`]: raw stereo image -> global image and foveated crop (Algorithm 1 lines 3-7).
 //! - [`controller`]: [`SubtaskController`], the pure per-tick decision (observation in, safe command
 //!   out). The in-process loop and a policy server share it, so both give identical actions.
+//! - [`sequencer`]: [`TaskController`], the subtasks of a task in order (with the hand-crafted Push*).
 //! - [`run`]: the control loop against a [`gcda_types::Robot`] and a [`gcda_types::Clock`].
 
 pub mod controller;
@@ -17,12 +18,14 @@ pub mod latch;
 pub mod policy;
 pub mod run;
 pub mod safety;
+pub mod sequencer;
 pub mod views;
 
 pub use controller::{ControllerConfig, Decision, EndReason, Status, SubtaskController, TickReport};
 pub use error::{PolicyError, RuntimeError};
 pub use latch::ActionTypeLatch;
 pub use policy::{PolicyInput, PolicyOutput, SubtaskPolicy};
-pub use run::{SubtaskRun, run_subtask};
+pub use run::{SubtaskRun, TaskRun, TaskTick, run_subtask, run_task};
 pub use safety::{SafetyConfig, SafetyEvent, SafetyFilter, WorkspaceBox};
+pub use sequencer::{PolicyProvider, PushConfig, SubtaskResult, TaskController, TaskDecision};
 pub use views::{Views, prepare_views};

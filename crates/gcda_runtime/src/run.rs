@@ -1,13 +1,14 @@
 //! The control loop: observe, decide, command, wait for the next 5 Hz tick.
 //!
-//! Robot faults end the subtask with the robot told to hold (best effort: a robot that stopped
+//! Robot faults end the run with the robot told to hold (best effort: a robot that stopped
 //! answering may not hear it) and the fault in the outcome; an unreachable target is a safety hold
 //! for that tick, not the end of the run.
 
 use crate::controller::{Status, SubtaskController, TickReport};
 use crate::policy::SubtaskPolicy;
 use crate::safety::SafetyEvent;
-use gcda_types::{CONTROL_HZ, Clock, Command, Robot, RobotError};
+use crate::sequencer::{PolicyProvider, SubtaskResult, TaskController, TaskDecision};
+use gcda_types::{CONTROL_HZ, Clock, Command, Observation, Robot, RobotError, SubtaskId};
 use serde::Serialize;
 use std::time::Duration;
 
@@ -20,6 +21,30 @@ pub struct SubtaskRun {
     pub status: Status,
 }
 
+/// One tick of a task run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TaskTick {
+    /// The subtask that ran.
+    pub subtask: Option<SubtaskId>,
+    /// The command sent.
+    pub command: Command,
+    /// The learned controller's report, if any.
+    pub report: Option<TickReport>,
+    /// Safety events added by the loop (robot rejections).
+    pub loop_events: Vec<SafetyEvent>,
+}
+
+/// The record of a task run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TaskRun {
+    /// Every tick.
+    pub ticks: Vec<TaskTick>,
+    /// Each subtask's end, in order.
+    pub results: Vec<SubtaskResult>,
+    /// Set when a robot fault stopped the run.
+    pub robot_fault: Option<String>,
+}
+
 /// Runs `controller` on `robot` until its status is final.
 pub fn run_subtask(
     robot: &mut dyn Robot,
@@ -27,52 +52,119 @@ pub fn run_subtask(
     controller: &mut SubtaskController,
     policy: &mut dyn SubtaskPolicy,
 ) -> SubtaskRun {
+    let (ticks, fault) = control_loop(
+        robot,
+        clock,
+        |obs| {
+            let d = controller.decide(obs, policy);
+            let last = d.report.status.is_final();
+            (d.command, last, d.report)
+        },
+        |report, event| {
+            report.safety_events.push(event);
+            report.command = Command::Hold;
+        },
+    );
+    let status = match fault {
+        Some(reason) => Status::Aborted { reason },
+        None => controller.status().clone(),
+    };
+    SubtaskRun { ticks, status }
+}
+
+/// Runs every subtask of `controller` in order; `on_subtask_end` sees each result as it happens
+/// (the simulator scores the world state there).
+pub fn run_task(
+    robot: &mut dyn Robot,
+    clock: &mut dyn Clock,
+    controller: &mut TaskController,
+    provider: &mut dyn PolicyProvider,
+    on_subtask_end: &mut dyn FnMut(&SubtaskResult),
+) -> TaskRun {
+    let (ticks, robot_fault) = control_loop(
+        robot,
+        clock,
+        |obs| {
+            let TaskDecision {
+                subtask,
+                command,
+                report,
+                ended,
+                task_finished,
+            } = controller.decide(obs, provider);
+            if let Some(r) = &ended {
+                on_subtask_end(r);
+            }
+            let tick = TaskTick {
+                subtask,
+                command: command.clone(),
+                report,
+                loop_events: Vec::new(),
+            };
+            (command, task_finished, tick)
+        },
+        |tick, event| {
+            tick.loop_events.push(event);
+            tick.command = Command::Hold;
+        },
+    );
+    TaskRun {
+        ticks,
+        results: controller.results().to_vec(),
+        robot_fault,
+    }
+}
+
+/// The shared loop: `tick` turns an observation into (command, last tick?, record);
+/// `rejected` notes on the record that the robot refused the command and held instead.
+fn control_loop<R>(
+    robot: &mut dyn Robot,
+    clock: &mut dyn Clock,
+    mut tick: impl FnMut(&Observation) -> (Command, bool, R),
+    mut rejected: impl FnMut(&mut R, SafetyEvent),
+) -> (Vec<R>, Option<String>) {
     let period = Duration::from_secs_f32(1.0 / CONTROL_HZ);
     let mut deadline = clock.now();
-    let mut ticks = Vec::new();
+    let mut records = Vec::new();
     loop {
         let obs = match robot.observe() {
             Ok(o) => o,
-            Err(e) => return abort(robot, ticks, "observe", e),
+            Err(e) => return (records, Some(abort(robot, "observe", e))),
         };
-        let mut decision = controller.decide(&obs, policy);
-        match robot.command(&decision.command) {
+        let (command, last, mut record) = tick(&obs);
+        match robot.command(&command) {
             Ok(()) => {}
             Err(RobotError::Unreachable { arm, reason }) => {
                 // No IK solution: the robot did not move; hold and report.
-                decision.report.safety_events.push(SafetyEvent::RobotRejected {
-                    reason: format!("{arm}: {reason}"),
-                });
+                rejected(
+                    &mut record,
+                    SafetyEvent::RobotRejected {
+                        reason: format!("{arm}: {reason}"),
+                    },
+                );
                 if let Err(e) = robot.command(&Command::Hold) {
-                    ticks.push(decision.report);
-                    return abort(robot, ticks, "hold", e);
+                    records.push(record);
+                    return (records, Some(abort(robot, "hold", e)));
                 }
-                decision.report.command = Command::Hold;
             }
             Err(e) => {
-                ticks.push(decision.report);
-                return abort(robot, ticks, "command", e);
+                records.push(record);
+                return (records, Some(abort(robot, "command", e)));
             }
         }
-        let status = decision.report.status.clone();
-        ticks.push(decision.report);
-        if status.is_final() {
-            return SubtaskRun { ticks, status };
+        records.push(record);
+        if last {
+            return (records, None);
         }
         deadline += period;
         clock.sleep_until(deadline);
     }
 }
 
-fn abort(robot: &mut dyn Robot, ticks: Vec<TickReport>, stage: &str, err: RobotError) -> SubtaskRun {
-    tracing::warn!(%err, stage, "robot fault: holding and stopping the subtask");
-    let hold = robot.command(&Command::Hold).err();
-    let reason = match hold {
+fn abort(robot: &mut dyn Robot, stage: &str, err: RobotError) -> String {
+    tracing::warn!(%err, stage, "robot fault: holding and stopping");
+    match robot.command(&Command::Hold).err() {
         None => format!("robot {stage} failed: {err}; robot told to hold"),
         Some(h) => format!("robot {stage} failed: {err}; hold command also failed: {h}"),
-    };
-    SubtaskRun {
-        ticks,
-        status: Status::Aborted { reason },
     }
 }

@@ -350,3 +350,92 @@ fn unreachable_target_is_a_reported_hold() {
     assert!(robot.state.right.pose.position_m[0] <= -0.15);
     assert!(out.status.is_final());
 }
+
+struct Provider {
+    grasp: Scripted,
+    peel: Scripted,
+}
+
+impl gcda_runtime::PolicyProvider for Provider {
+    fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError> {
+        match subtask {
+            SubtaskId::GraspNeck => Ok(&mut self.grasp),
+            SubtaskId::PeelNeck => Ok(&mut self.peel),
+            other => Err(PolicyError::new("provider", format!("no model for {other}"))),
+        }
+    }
+}
+
+#[test]
+fn grasp_neck_push_peel_neck_run_in_sequence() {
+    let mut robot = PointRobot::new(-0.2);
+    let mut peel = Scripted::new(0.0);
+    peel.local_first = true;
+    let mut provider = Provider {
+        grasp: Scripted::new(0.1),
+        peel,
+    };
+    let cfg = ControllerConfig::for_preset(VisionPreset::SIM);
+    let mut task = gcda_runtime::TaskController::with_subtasks(
+        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
+        cfg,
+        gcda_runtime::PushConfig::default(),
+    );
+    let mut ended = Vec::new();
+    let run = gcda_runtime::run_task(
+        &mut Recording(&mut robot),
+        &mut ManualClock::default(),
+        &mut task,
+        &mut provider,
+        &mut |r| ended.push(r.subtask),
+    );
+    assert!(run.robot_fault.is_none());
+    let statuses: Vec<_> = run
+        .results
+        .iter()
+        .map(|r| (r.subtask, r.status.clone()))
+        .collect();
+    assert_eq!(
+        statuses,
+        vec![
+            (
+                SubtaskId::GraspNeck,
+                Status::Done {
+                    reason: EndReason::GripperClosed
+                }
+            ),
+            (
+                SubtaskId::Push,
+                Status::Done {
+                    reason: EndReason::HandCrafted
+                }
+            ),
+            (
+                SubtaskId::PeelNeck,
+                Status::Done {
+                    reason: EndReason::TrajectoryEnd
+                }
+            ),
+        ]
+    );
+    assert_eq!(
+        ended,
+        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck]
+    );
+    // Push moved the right hand 30 mm to the left (-x) over three ticks.
+    let push_ticks: Vec<_> = run
+        .ticks
+        .iter()
+        .filter(|t| t.subtask == Some(SubtaskId::Push))
+        .collect();
+    assert_eq!(push_ticks.len(), 3);
+    let moved: f32 = push_ticks
+        .iter()
+        .map(|t| match &t.command {
+            Command::Delta(a) => a.right.delta_position_m[0],
+            other => panic!("push sent {other:?}"),
+        })
+        .sum();
+    assert!((moved + 0.03).abs() < 1e-6, "{moved}");
+    assert!(task.current().is_none());
+}
