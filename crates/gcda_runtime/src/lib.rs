@@ -10,6 +10,7 @@
 //! - [`controller`]: [`SubtaskController`], the pure per-tick decision (observation in, safe command
 //!   out). The in-process loop and a policy server share it, so both give identical actions.
 //! - [`sequencer`]: [`TaskController`], the subtasks of a task in order (with the hand-crafted Push*).
+//! - [`testing`]: a kinematic point robot and scripted networks, for tests and examples.
 //! - [`run`]: the control loop against a [`gcda_types::Robot`] and a [`gcda_types::Clock`].
 
 pub mod controller;
@@ -19,6 +20,7 @@ pub mod policy;
 pub mod run;
 pub mod safety;
 pub mod sequencer;
+pub mod testing;
 pub mod views;
 
 pub use controller::{ControllerConfig, Decision, EndReason, Status, SubtaskController, TickReport};
