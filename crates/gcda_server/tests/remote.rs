@@ -202,7 +202,11 @@ fn malformed_observations_get_a_status_not_a_crash() {
             Err(s) => s.code(),
             Ok(r) => r.into_inner().message().await.unwrap_err().code(),
         };
-        assert_eq!(code, tonic::Code::OutOfRange, "tonic answers an over-limit message with OUT_OF_RANGE");
+        assert_eq!(
+            code,
+            tonic::Code::OutOfRange,
+            "tonic answers an over-limit message with OUT_OF_RANGE"
+        );
         let info = client.info(proto::InfoRequest {}).await.unwrap().into_inner();
         assert_eq!(info.subtasks, vec!["grasp-neck", "push", "peel-neck"]);
     });
