@@ -22,6 +22,12 @@ pub struct Cli {
 pub enum Command {
     /// List tasks and their subtasks with the paper's Table I columns.
     Tasks(crate::commands::tasks::TasksArgs),
+    /// The main job on the built-in simulator (collect, validate, pictures, replay, report).
+    Quickstart(crate::commands::quickstart::QuickstartArgs),
+    /// The built-in simulated dual-UR5 bench: collect demonstrations, render scenes, replay episodes.
+    Sim(crate::commands::sim::SimArgs),
+    /// Inspect, validate and view LeRobot v3.0 datasets.
+    Dataset(crate::commands::dataset::DatasetArgs),
 }
 
 #[cfg(test)]

@@ -1,5 +1,8 @@
 //! One module per subcommand; [`dispatch`] routes a parsed [`Command`] to it.
 
+pub mod dataset;
+pub mod quickstart;
+pub mod sim;
 pub mod tasks;
 
 use crate::cli::Command;
@@ -9,5 +12,8 @@ use std::process::ExitCode;
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Tasks(args) => tasks::run(&args),
+        Command::Dataset(args) => dataset::run(&args),
+        Command::Quickstart(args) => quickstart::run(&args),
+        Command::Sim(args) => sim::run(&args),
     }
 }

@@ -1,0 +1,315 @@
+//! `gcda sim collect|render|replay`: the built-in simulated dual-UR5 bench.
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
+use gcda_sim::{CollectConfig, SimRobot};
+use gcda_types::{ArmSide, Command, Robot, SubtaskId, TaskId, VisionPreset};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `gcda sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: SimCommand,
+}
+
+/// A camera preset name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PresetArg {
+    /// Raw 512x288, global 128x72, fovea 128x72 per eye (CPU-friendly, same fields of view).
+    Sim,
+    /// The paper's raw 1280x720, global 128x72, fovea 320x180 per eye.
+    Paper,
+}
+
+impl PresetArg {
+    /// The vision preset.
+    pub fn preset(self) -> VisionPreset {
+        match self {
+            PresetArg::Sim => VisionPreset::SIM,
+            PresetArg::Paper => VisionPreset::PAPER,
+        }
+    }
+}
+
+/// `gcda sim` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Record expert demonstrations of one subtask as a LeRobot v3.0 dataset. Resumable: run the
+    /// same command again after a kill and it continues after the last finished episode.
+    Collect {
+        /// Task (`banana`, `pick-coin`, `move-bowl`).
+        #[arg(long)]
+        task: TaskId,
+        /// Subtask (kebab-case, e.g. `grasp-neck`).
+        #[arg(long)]
+        subtask: SubtaskId,
+        /// Total number of episodes the dataset should hold.
+        #[arg(long)]
+        episodes: usize,
+        /// Seed of the collection (episode i uses a seed derived from it).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Camera preset.
+        #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
+        preset: PresetArg,
+        /// Output dataset directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Render a start scene as PNGs: raw stereo with gaze and fovea drawn, global and foveated views.
+    Render {
+        /// Task.
+        #[arg(long)]
+        task: TaskId,
+        /// Subtask.
+        #[arg(long)]
+        subtask: SubtaskId,
+        /// Scene seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Camera preset.
+        #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
+        preset: PresetArg,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Re-execute a recorded episode in the simulator and report where it ends.
+    Replay {
+        /// Dataset written by `gcda sim collect`.
+        dataset: PathBuf,
+        /// Episode index.
+        #[arg(long, default_value_t = 0)]
+        episode: usize,
+        /// `states`: command the recorded absolute states; `deltas`: apply the recorded actions
+        /// open-loop to whatever state the robot is in (shows the drift of reactive control).
+        #[arg(long, value_enum, default_value_t = ReplayMode::States)]
+        mode: ReplayMode,
+    },
+}
+
+/// How `replay` re-executes an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ReplayMode {
+    /// Absolute recorded states.
+    States,
+    /// Recorded actions, open loop.
+    Deltas,
+}
+
+/// Runs `gcda sim ...`.
+pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
+    match &args.command {
+        SimCommand::Collect {
+            task,
+            subtask,
+            episodes,
+            seed,
+            preset,
+            out,
+        } => {
+            let report = collect(*task, *subtask, *episodes, *seed, preset.preset(), out, true)?;
+            println!(
+                "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}",
+                out.display(),
+                report.total,
+                report.new,
+                100.0 * report.success_rate(),
+                report.mean_score()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        SimCommand::Render {
+            task,
+            subtask,
+            seed,
+            preset,
+            out,
+        } => {
+            for f in render_scene(*task, *subtask, *seed, preset.preset(), out)? {
+                println!("{}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        SimCommand::Replay {
+            dataset,
+            episode,
+            mode,
+        } => {
+            let r = replay(dataset, *episode, *mode)?;
+            println!(
+                "episode {episode} ({}), {:?} replay: {} ticks, effective end-effector ends {:.1} mm from the recorded goal, score {:.2}",
+                r.subtask,
+                mode,
+                r.ticks,
+                r.goal_error_m * 1e3,
+                r.score
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+/// What a (possibly resumed) collection did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectSummary {
+    /// Episodes in the dataset now.
+    pub total: usize,
+    /// Episodes recorded by this call.
+    pub new: usize,
+    /// Expert scores of the new episodes.
+    pub scores: Vec<f32>,
+}
+
+impl CollectSummary {
+    /// Fraction of new episodes with score > 0.5.
+    pub fn success_rate(&self) -> f32 {
+        if self.scores.is_empty() {
+            return 1.0;
+        }
+        self.scores.iter().filter(|s| **s > 0.5).count() as f32 / self.scores.len() as f32
+    }
+    /// Mean score of the new episodes.
+    pub fn mean_score(&self) -> f32 {
+        if self.scores.is_empty() {
+            return 0.0;
+        }
+        self.scores.iter().sum::<f32>() / self.scores.len() as f32
+    }
+}
+
+/// Collects up to `episodes` demonstrations into `out`, continuing after the episodes already there.
+pub fn collect(
+    task: TaskId,
+    subtask: SubtaskId,
+    episodes: usize,
+    seed: u64,
+    preset: VisionPreset,
+    out: &Path,
+    progress: bool,
+) -> anyhow::Result<CollectSummary> {
+    if !task.contains(subtask) {
+        bail!("subtask {subtask} is not part of task {task} (see `gcda tasks --task {task}`)");
+    }
+    let config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
+    let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
+        .with_context(|| format!("opening {} for writing", out.display()))?;
+    let done = writer.committed_episodes() as usize;
+    if done >= episodes {
+        return Ok(CollectSummary {
+            total: done,
+            new: 0,
+            scores: vec![],
+        });
+    }
+    let bar = if progress {
+        ProgressBar::new((episodes - done) as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} episodes, {elapsed} elapsed, eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("collect {subtask}"));
+    let cfg = CollectConfig::new(preset);
+    let report = gcda_sim::collect_episodes_range(&cfg, task, subtask, done..episodes, seed, |ep| {
+        writer.append_episode(&ep)?;
+        bar.inc(1);
+        Ok::<(), gcda_data::DataError>(())
+    })?;
+    bar.finish_and_clear();
+    let summary = writer.finish()?;
+    Ok(CollectSummary {
+        total: summary.total_episodes as usize,
+        new: report.episodes,
+        scores: report.scores,
+    })
+}
+
+/// Renders the start scene of a subtask; returns the files written.
+pub fn render_scene(
+    task: TaskId,
+    subtask: SubtaskId,
+    seed: u64,
+    preset: VisionPreset,
+    out: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let cfg = CollectConfig::new(preset);
+    let views = gcda_sim::collect::scene_views(task, subtask, seed, &cfg)?;
+    let mut files = Vec::new();
+    for (name, img) in [
+        ("scene", &views.picture),
+        ("global", &views.global),
+        ("fovea", &views.fovea),
+    ] {
+        let f = out.join(format!("{}_{}_{name}.png", subtask.name(), seed));
+        gcda_data::write_png(&f, &gcda_sim::render::side_by_side(img))?;
+        files.push(f);
+    }
+    Ok(files)
+}
+
+/// Where a replay ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayReport {
+    /// The subtask replayed.
+    pub subtask: SubtaskId,
+    /// Ticks executed.
+    pub ticks: usize,
+    /// Distance of the effective end-effector to the recorded goal state, metres.
+    pub goal_error_m: f32,
+    /// The simulator's score of the final state.
+    pub score: f32,
+}
+
+/// Re-executes episode `episode` of `dataset` from its recorded seed.
+pub fn replay(dataset: &Path, episode: usize, mode: ReplayMode) -> anyhow::Result<ReplayReport> {
+    let ds = gcda_data::Dataset::open(dataset)?;
+    let ep = ds.read_episode(episode)?;
+    let seed = ep.meta.seed.with_context(|| {
+        format!("episode {episode} has no simulator seed: it was not recorded by `gcda sim collect`")
+    })?;
+    let subtask = ep.meta.subtask;
+    let task = TaskId::ALL
+        .into_iter()
+        .find(|t| t.contains(subtask))
+        .with_context(|| format!("no task contains {subtask}"))?;
+    let preset = ds
+        .gcda_meta()
+        .and_then(|m| m.preset.as_deref().and_then(VisionPreset::by_name))
+        .unwrap_or(VisionPreset::SIM);
+    let cfg = CollectConfig::new(preset);
+    let world = gcda_sim::collect::start_world(task, subtask, seed, &cfg)?;
+    let mut robot = SimRobot::new(world);
+    let frames = &ep.frames;
+    for t in 0..frames.len().saturating_sub(1) {
+        let cmd = match mode {
+            ReplayMode::States => Command::PoseTarget(frames[t + 1].state),
+            ReplayMode::Deltas => Command::Delta(frames[t].action),
+        };
+        robot
+            .command(&cmd)
+            .with_context(|| format!("replaying tick {t}"))?;
+    }
+    let arm = subtask.spec().effective_arm.unwrap_or(ArmSide::Right);
+    let goal = frames[ep.meta.goal_frame.min(frames.len() - 1)].state;
+    let now = robot.world.state();
+    let (g, n) = (goal.get(arm).pose.position_m, now.get(arm).pose.position_m);
+    let goal_error_m = ((g[0] - n[0]).powi(2) + (g[1] - n[1]).powi(2) + (g[2] - n[2]).powi(2)).sqrt();
+    Ok(ReplayReport {
+        subtask,
+        ticks: frames.len().saturating_sub(1),
+        goal_error_m,
+        score: gcda_sim::score(subtask, &robot.world),
+    })
+}

@@ -1,0 +1,120 @@
+//! Drives the real `gcda` binary in a temporary directory.
+
+// Helpers outside #[test] functions unwrap too: this file is test code throughout.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gcda(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gcda"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn tasks_lists_table_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gcda(&["tasks", "--task", "banana"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let s = text(&o);
+    assert!(
+        s.contains("reach-right") && s.contains("NextStepClassifier"),
+        "{s}"
+    );
+    let o = gcda(&["tasks", "--task", "peel-an-orange"], dir.path());
+    assert!(!o.status.success());
+    assert!(text(&o).contains("pick-coin"), "{}", text(&o));
+}
+
+#[test]
+fn collect_validate_view_replay_and_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("coin");
+    let d = data.to_str().unwrap();
+    let collect = |n: &str| {
+        gcda(
+            &[
+                "sim",
+                "collect",
+                "--task",
+                "pick-coin",
+                "--subtask",
+                "pick-coin",
+                "--episodes",
+                n,
+                "--seed",
+                "3",
+                "--out",
+                d,
+            ],
+            dir.path(),
+        )
+    };
+    let o = collect("2");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("2 episodes (2 new)"), "{}", text(&o));
+    // Asking for 3 continues after the 2 already there.
+    let o = collect("3");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("3 episodes (1 new)"), "{}", text(&o));
+
+    let o = gcda(&["dataset", "validate", d], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("3 episodes"), "{}", text(&o));
+    let o = gcda(&["dataset", "info", d, "--json"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(info["total_episodes"], 3);
+
+    let out = dir.path().join("sheet");
+    let o = gcda(
+        &[
+            "dataset",
+            "view",
+            d,
+            "--episode",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("episode_000001.png").metadata().unwrap().len() > 1000);
+
+    let o = gcda(&["sim", "replay", d, "--episode", "0"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("mm from the recorded goal"), "{}", text(&o));
+
+    // A truncated data file is a named error and a non-zero exit.
+    let file = std::fs::read_dir(data.join("data/chunk-000"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "parquet"))
+        .unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    let o = gcda(&["dataset", "validate", d], dir.path());
+    assert!(!o.status.success());
+    let name = file.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(text(&o).contains(&name), "{}", text(&o));
+}
+
+#[test]
+fn missing_dataset_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gcda(&["dataset", "info", "nope"], dir.path());
+    assert!(!o.status.success());
+    assert!(text(&o).contains("nope"), "{}", text(&o));
+}

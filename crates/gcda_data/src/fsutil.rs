@@ -1,0 +1,255 @@
+//! Crash-safe commits of a dataset directory.
+//!
+//! A commit builds the complete new version of the dataset in a hidden staging sibling
+//! (`.<name>.gcda-staging-*`): unchanged data/episodes files are hard-linked (they are immutable
+//! once written), new files written and fsynced. Then the live directory is renamed to
+//! `.<name>.gcda-old-*`, the staging directory renamed to the live name, the parent fsynced and
+//! the old version deleted. A crash leaves either the previous version or the new one at the live
+//! path; in the one window between the two renames the live path is missing and the previous
+//! version sits in `.gcda-old-*`: [`recover`] (run by every writer) renames it back.
+
+use crate::error::{DataError, Result};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static NONCE: AtomicU64 = AtomicU64::new(0);
+
+fn parent_and_name(root: &Path) -> Result<(PathBuf, String)> {
+    let name = root
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| DataError::Conflict {
+            path: root.into(),
+            detail: "dataset path has no file name".into(),
+        })?
+        .to_string();
+    let parent = match root.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    Ok((parent, name))
+}
+
+fn sibling(root: &Path, kind: &str) -> Result<PathBuf> {
+    let (parent, name) = parent_and_name(root)?;
+    let n = NONCE.fetch_add(1, Ordering::Relaxed);
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    Ok(parent.join(format!(".{name}.gcda-{kind}-{}-{t}-{n}", std::process::id())))
+}
+
+/// Hidden siblings of `root` left by earlier commits: `(staging dirs, old dirs)`.
+pub(crate) fn leftovers(root: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
+    let (parent, name) = parent_and_name(root)?;
+    let (mut staging, mut old) = (Vec::new(), Vec::new());
+    let Ok(rd) = fs::read_dir(&parent) else {
+        return Ok((staging, old));
+    };
+    let sp = format!(".{name}.gcda-staging-");
+    let op = format!(".{name}.gcda-old-");
+    for e in rd.flatten() {
+        let n = e.file_name().to_string_lossy().to_string();
+        if n.starts_with(&sp) {
+            staging.push(e.path());
+        } else if n.starts_with(&op) {
+            old.push(e.path());
+        }
+    }
+    staging.sort();
+    old.sort();
+    Ok((staging, old))
+}
+
+/// What [`recover`] did.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Recovery {
+    /// The previous version that was renamed back to the live path (interrupted swap).
+    pub restored: Option<PathBuf>,
+    /// Staging/old leftovers deleted.
+    pub removed: Vec<PathBuf>,
+}
+
+/// Repairs what an interrupted commit left: restores the previous version when the live path is
+/// missing, and deletes staging/old leftovers. Call only while no other writer is committing
+/// (the writer holds the dataset lock when it calls this).
+pub fn recover(root: &Path) -> Result<Recovery> {
+    let mut rec = Recovery::default();
+    let (staging, mut old) = leftovers(root)?;
+    if !root.exists()
+        && let Some(prev) = old
+            .iter()
+            .rev()
+            .find(|p| p.join(crate::columns::INFO_PATH).exists())
+            .cloned()
+    {
+        fs::rename(&prev, root)
+            .map_err(|e| DataError::io(&prev, format!("rename to {}", root.display()), e))?;
+        sync_parent(root)?;
+        old.retain(|p| *p != prev);
+        rec.restored = Some(prev);
+    }
+    for p in staging.into_iter().chain(old) {
+        fs::remove_dir_all(&p).map_err(|e| DataError::io(&p, "remove leftover", e))?;
+        rec.removed.push(p);
+    }
+    Ok(rec)
+}
+
+/// fsyncs a directory (its entries).
+pub(crate) fn sync_dir(dir: &Path) -> Result<()> {
+    let f = fs::File::open(dir).map_err(|e| DataError::io(dir, "open dir for fsync", e))?;
+    f.sync_all().map_err(|e| DataError::io(dir, "fsync dir", e))
+}
+
+fn sync_parent(root: &Path) -> Result<()> {
+    let (parent, _) = parent_and_name(root)?;
+    sync_dir(&parent)
+}
+
+/// Writes `bytes` to a new file, fsyncs it, and returns its SHA-256 (hex).
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<String> {
+    use std::io::Write;
+    let mut f = fs::File::create(path).map_err(|e| DataError::io(path, "create", e))?;
+    f.write_all(bytes).map_err(|e| DataError::io(path, "write", e))?;
+    f.sync_all().map_err(|e| DataError::io(path, "fsync", e))?;
+    Ok(crate::pq::sha256_hex(bytes))
+}
+
+pub(crate) fn create_dir_all(p: &Path) -> Result<()> {
+    fs::create_dir_all(p).map_err(|e| DataError::io(p, "create dir", e))
+}
+
+/// A staging directory for the next version of `root`.
+pub(crate) struct Staging {
+    pub(crate) dir: PathBuf,
+    root: PathBuf,
+    done: bool,
+}
+
+impl Staging {
+    pub(crate) fn new(root: &Path) -> Result<Self> {
+        let dir = sibling(root, "staging")?;
+        create_dir_all(&dir)?;
+        Ok(Self {
+            dir,
+            root: root.to_path_buf(),
+            done: false,
+        })
+    }
+
+    /// Links (or copies, where hard links fail) `rel` from the live dataset into staging.
+    pub(crate) fn link_from_live(&self, rel: &str) -> Result<()> {
+        let src = self.root.join(rel);
+        let dst = self.dir.join(rel);
+        if let Some(p) = dst.parent() {
+            create_dir_all(p)?;
+        }
+        if fs::hard_link(&src, &dst).is_err() {
+            fs::copy(&src, &dst).map_err(|e| DataError::io(&src, format!("copy to {}", dst.display()), e))?;
+        }
+        Ok(())
+    }
+
+    /// fsyncs every directory of the staging tree, then swaps it in for the live dataset.
+    /// `fail` injects a failure between the two renames (tests).
+    pub(crate) fn commit(mut self, fail_between_renames: bool) -> Result<()> {
+        sync_tree(&self.dir)?;
+        let old = if self.root.exists() {
+            let old = sibling(&self.root, "old")?;
+            fs::rename(&self.root, &old)
+                .map_err(|e| DataError::io(&self.root, format!("rename to {}", old.display()), e))?;
+            Some(old)
+        } else {
+            None
+        };
+        if fail_between_renames {
+            self.done = true; // leave both directories as a crash would
+            return Err(DataError::Injected("between renames".into()));
+        }
+        fs::rename(&self.dir, &self.root)
+            .map_err(|e| DataError::io(&self.dir, format!("rename to {}", self.root.display()), e))?;
+        self.done = true;
+        sync_parent(&self.root)?;
+        if let Some(old) = old {
+            // Best effort: a leftover old copy is removed by the next writer's `recover`.
+            let _ = fs::remove_dir_all(&old);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+fn sync_tree(dir: &Path) -> Result<()> {
+    for e in fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, "read dir", e))?
+        .flatten()
+    {
+        if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            sync_tree(&e.path())?;
+        }
+    }
+    sync_dir(dir)
+}
+
+/// An advisory lock on a dataset path held by one writer (`.<name>.gcda-lock` with its pid).
+/// A lock whose process is gone (a killed `collect`) is taken over.
+#[derive(Debug)]
+pub(crate) struct Lock {
+    path: PathBuf,
+}
+
+impl Lock {
+    pub(crate) fn acquire(root: &Path) -> Result<Self> {
+        let (parent, name) = parent_and_name(root)?;
+        create_dir_all(&parent)?;
+        let path = parent.join(format!(".{name}.gcda-lock"));
+        let me = std::process::id();
+        for _ in 0..2 {
+            match fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    let _ = write!(f, "{me}");
+                    return Ok(Self { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|s| s.trim().parse::<u32>().ok());
+                    let alive = holder.is_some_and(|p| Path::new(&format!("/proc/{p}")).exists());
+                    if alive && cfg!(target_os = "linux") {
+                        return Err(DataError::Conflict {
+                            path: root.into(),
+                            detail: format!(
+                                "locked by a running writer (pid {}; lock file {})",
+                                holder.unwrap_or(0),
+                                path.display()
+                            ),
+                        });
+                    }
+                    let _ = fs::remove_file(&path); // stale lock of a dead process
+                }
+                Err(e) => return Err(DataError::io(&path, "create lock", e)),
+            }
+        }
+        Err(DataError::Conflict {
+            path: root.into(),
+            detail: format!("could not take lock {}", path.display()),
+        })
+    }
+}
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}

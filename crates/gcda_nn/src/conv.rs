@@ -1,0 +1,296 @@
+//! Convolutional feature extractors.
+//!
+//! - [`ResNet`]: the paper's "Conv module" (Fig. network (d)) for foveated vision: a strided stem
+//!   convolution, residual blocks (He et al.; two 3x3 convolutions plus an identity or 1x1 projection
+//!   shortcut), global average pooling. No batch normalisation: the paper is silent, batches are 16
+//!   and the networks run at batch 1 in the loop, where batch statistics would differ from training.
+//! - [`KeypointEncoder`]: the gaze predictor's (and the Dual-resolution ablation's) five plain
+//!   convolutions with ReLU followed by a [`SpatialSoftmax`] (Kim et al. 2021, Finn et al.).
+
+use crate::check::check_shape;
+use crate::init::{ParamRng, conv_out, conv2d};
+use crate::spatial_softmax::SpatialSoftmax;
+use crate::{NnError, Result};
+use burn::module::Module;
+use burn::nn::conv::Conv2d;
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// One residual stage: output channels and stride of its first convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResBlockSpec {
+    /// Output channels.
+    pub channels: usize,
+    /// Stride of the first 3x3 convolution (and of the projection shortcut).
+    pub stride: usize,
+}
+
+/// Configuration of a [`ResNet`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResNetConfig {
+    /// Input channels (6: stereo RGB stacked).
+    pub in_channels: usize,
+    /// Channels of the stem convolution.
+    pub stem_channels: usize,
+    /// Kernel size of the stem convolution.
+    pub stem_kernel: usize,
+    /// Stride of the stem convolution.
+    pub stem_stride: usize,
+    /// The residual blocks, in order.
+    pub blocks: Vec<ResBlockSpec>,
+}
+
+impl ResNetConfig {
+    /// Width of the pooled feature vector `f_t`.
+    pub fn out_dim(&self) -> usize {
+        self.blocks.last().map_or(self.stem_channels, |b| b.channels)
+    }
+
+    /// Rejects zero channels/strides.
+    pub fn validate(&self) -> Result<()> {
+        let bad = self.in_channels == 0
+            || self.stem_channels == 0
+            || self.stem_kernel == 0
+            || self.stem_stride == 0
+            || self.blocks.iter().any(|b| b.channels == 0 || b.stride == 0);
+        if bad {
+            return Err(NnError::Config {
+                field: "resnet".into(),
+                reason: format!("zero size in {self:?}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// Builds the network.
+    pub fn init(&self, rng: &mut ParamRng, device: &Device) -> ResNet {
+        let stem = conv2d(
+            rng,
+            self.in_channels,
+            self.stem_channels,
+            self.stem_kernel,
+            self.stem_stride,
+            self.stem_kernel / 2,
+            device,
+        );
+        let mut c_in = self.stem_channels;
+        let mut blocks = Vec::with_capacity(self.blocks.len());
+        for spec in &self.blocks {
+            let shortcut = (c_in != spec.channels || spec.stride != 1)
+                .then(|| conv2d(rng, c_in, spec.channels, 1, spec.stride, 0, device));
+            blocks.push(ResBlock {
+                conv_1: conv2d(rng, c_in, spec.channels, 3, spec.stride, 1, device),
+                conv_2: conv2d(rng, spec.channels, spec.channels, 3, 1, 1, device),
+                shortcut,
+            });
+            c_in = spec.channels;
+        }
+        ResNet {
+            stem,
+            blocks,
+            in_channels: self.in_channels,
+        }
+    }
+
+    /// FLOPs (2 per MAC, convolutions only) of one forward of a `[b_sz, c, h, w]` input.
+    pub fn flops(&self, b_sz: usize, h: usize, w: usize) -> u64 {
+        let pad = self.stem_kernel / 2;
+        let (mut h, mut w) = (
+            conv_out(h, self.stem_kernel, self.stem_stride, pad),
+            conv_out(w, self.stem_kernel, self.stem_stride, pad),
+        );
+        let mut total =
+            crate::flops::conv2d(b_sz, self.in_channels, self.stem_channels, self.stem_kernel, h, w);
+        let mut c_in = self.stem_channels;
+        for spec in &self.blocks {
+            let (ho, wo) = (conv_out(h, 3, spec.stride, 1), conv_out(w, 3, spec.stride, 1));
+            total += crate::flops::conv2d(b_sz, c_in, spec.channels, 3, ho, wo);
+            total += crate::flops::conv2d(b_sz, spec.channels, spec.channels, 3, ho, wo);
+            if c_in != spec.channels || spec.stride != 1 {
+                total += crate::flops::conv2d(b_sz, c_in, spec.channels, 1, ho, wo);
+            }
+            (h, w, c_in) = (ho, wo, spec.channels);
+        }
+        total
+    }
+}
+
+/// A residual block: `relu(conv_2(relu(conv_1(x))) + shortcut(x))`.
+#[derive(Module, Debug)]
+pub struct ResBlock {
+    /// First 3x3 convolution (carries the stride).
+    pub conv_1: Conv2d,
+    /// Second 3x3 convolution.
+    pub conv_2: Conv2d,
+    /// 1x1 projection when channels or resolution change.
+    pub shortcut: Option<Conv2d>,
+}
+
+impl ResBlock {
+    fn forward(&self, xs: Tensor<4>) -> Tensor<4> {
+        let hs = relu(self.conv_1.forward(xs.clone()));
+        let hs = self.conv_2.forward(hs);
+        let skip = match &self.shortcut {
+            Some(conv) => conv.forward(xs),
+            None => xs,
+        };
+        relu(hs + skip)
+    }
+}
+
+/// Residual conv module with global average pooling.
+#[derive(Module, Debug)]
+pub struct ResNet {
+    /// Stem convolution.
+    pub stem: Conv2d,
+    /// Residual blocks.
+    pub blocks: Vec<ResBlock>,
+    /// Expected input channels.
+    pub in_channels: usize,
+}
+
+impl ResNet {
+    /// The pooled feature vector `f_t`.
+    ///
+    /// # Shapes
+    /// - `xs`: `[b, in_channels, h, w]`
+    /// - returns `[b, out_dim]`
+    pub fn forward(&self, xs: Tensor<4>) -> Result<Tensor<2>> {
+        let fmap = self.forward_map(xs)?;
+        let [b_sz, c, _, _] = fmap.dims();
+        Ok(fmap.mean_dims(&[2, 3]).reshape([b_sz, c]))
+    }
+
+    /// The last feature map, before pooling.
+    ///
+    /// # Shapes
+    /// - `xs`: `[b, in_channels, h, w]`
+    /// - returns `[b, out_dim, h', w']`
+    pub fn forward_map(&self, xs: Tensor<4>) -> Result<Tensor<4>> {
+        check_shape(
+            "ResNet::forward xs",
+            &xs.dims(),
+            &[None, Some(self.in_channels), None, None],
+        )?;
+        let mut xs = relu(self.stem.forward(xs));
+        for block in &self.blocks {
+            xs = block.forward(xs);
+        }
+        Ok(xs)
+    }
+}
+
+/// One plain convolution of a [`KeypointEncoder`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConvSpec {
+    /// Output channels.
+    pub channels: usize,
+    /// Square kernel size (padding `kernel / 2`).
+    pub kernel: usize,
+    /// Stride.
+    pub stride: usize,
+}
+
+/// Configuration of a [`KeypointEncoder`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KeypointEncoderConfig {
+    /// Input channels.
+    pub in_channels: usize,
+    /// The convolutions (paper: five), each followed by ReLU except the last, whose map feeds the
+    /// SpatialSoftmax.
+    pub convs: Vec<ConvSpec>,
+}
+
+impl KeypointEncoderConfig {
+    /// Width of the output (`2 x` channels of the last convolution).
+    pub fn out_dim(&self) -> usize {
+        2 * self.convs.last().map_or(self.in_channels, |c| c.channels)
+    }
+
+    /// Rejects an empty stack or zero sizes.
+    pub fn validate(&self) -> Result<()> {
+        if self.convs.is_empty()
+            || self.in_channels == 0
+            || self
+                .convs
+                .iter()
+                .any(|c| c.channels == 0 || c.kernel == 0 || c.stride == 0)
+        {
+            return Err(NnError::Config {
+                field: "keypoint_encoder".into(),
+                reason: format!("bad sizes in {self:?}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// Builds the encoder.
+    pub fn init(&self, rng: &mut ParamRng, device: &Device) -> KeypointEncoder {
+        let mut c_in = self.in_channels;
+        let mut convs = Vec::with_capacity(self.convs.len());
+        for spec in &self.convs {
+            convs.push(conv2d(
+                rng,
+                c_in,
+                spec.channels,
+                spec.kernel,
+                spec.stride,
+                spec.kernel / 2,
+                device,
+            ));
+            c_in = spec.channels;
+        }
+        KeypointEncoder {
+            convs,
+            spatial_softmax: SpatialSoftmax::new(rng, device),
+            in_channels: self.in_channels,
+        }
+    }
+
+    /// FLOPs (2 per MAC, convolutions and the SpatialSoftmax expectation) of one forward.
+    pub fn flops(&self, b_sz: usize, h: usize, w: usize) -> u64 {
+        let (mut h, mut w, mut c_in) = (h, w, self.in_channels);
+        let mut total = 0;
+        for spec in &self.convs {
+            h = conv_out(h, spec.kernel, spec.stride, spec.kernel / 2);
+            w = conv_out(w, spec.kernel, spec.stride, spec.kernel / 2);
+            total += crate::flops::conv2d(b_sz, c_in, spec.channels, spec.kernel, h, w);
+            c_in = spec.channels;
+        }
+        total + (b_sz * c_in * h * w * 4) as u64
+    }
+}
+
+/// Plain convolutions + SpatialSoftmax: image to feature-point coordinates.
+#[derive(Module, Debug)]
+pub struct KeypointEncoder {
+    /// The convolutions.
+    pub convs: Vec<Conv2d>,
+    /// The SpatialSoftmax on the last map.
+    pub spatial_softmax: SpatialSoftmax,
+    /// Expected input channels.
+    pub in_channels: usize,
+}
+
+impl KeypointEncoder {
+    /// # Shapes
+    /// - `xs`: `[b, in_channels, h, w]`
+    /// - returns `[b, 2 * c_last]` feature-point coordinates in `[-1, 1]`
+    pub fn forward(&self, xs: Tensor<4>) -> Result<Tensor<2>> {
+        check_shape(
+            "KeypointEncoder::forward xs",
+            &xs.dims(),
+            &[None, Some(self.in_channels), None, None],
+        )?;
+        let n = self.convs.len();
+        let mut xs = xs;
+        for (i, conv) in self.convs.iter().enumerate() {
+            xs = conv.forward(xs);
+            if i + 1 < n {
+                xs = relu(xs);
+            }
+        }
+        self.spatial_softmax.forward(xs)
+    }
+}

@@ -1,0 +1,37 @@
+//! Simulated dual-UR5 bench: rapier3d world, stereo ray-cast camera, coin/banana/bowl tasks,
+//! experts, scoring and episode collection.
+//!
+//! The simulator stands in for the paper's real robot (two UR5 arms, a ZED-mini stereo camera on
+//! a pan-tilt mount at pan 0 / tilt -0.9 rad, an eye-tracked operator):
+//!
+//! - [`ur5`]: DH forward kinematics and the closed-form inverse, joint limits, `Unreachable`.
+//! - [`world`]: the bench (table, arms driven along IK joint paths, force-capped grippers,
+//!   actuation noise and drift, right-wrist F/T) stepped one 5 Hz tick at a time.
+//! - [`camera`], [`render`]: the stereo pinhole rig and the ray-cast Lambert renderer (global
+//!   image, foveated window, pictures with gaze boxes, PNG export).
+//! - [`objects`]: coin / memory card, banana with a breakable neck, bowl, distractors, table cloths.
+//! - [`gaze`]: the synthetic eye tracker.
+//! - [`tasks`]: per-subtask start states, scripted experts, geometric global/local labels and
+//!   the appendix scoring.
+//! - [`collect`]: episodes as [`gcda_data::Episode`] handed to a caller's sink.
+//! - [`robot`]: [`robot::SimRobot`], the simulator behind the [`gcda_types::Robot`] trait.
+
+pub mod camera;
+pub mod collect;
+pub mod error;
+pub mod gaze;
+pub mod objects;
+pub mod render;
+pub mod robot;
+pub mod tasks;
+pub mod ur5;
+pub mod world;
+
+pub use collect::{
+    CollectConfig, CollectReport, EpisodeOutcome, SceneViews, collect_episodes, collect_episodes_range,
+    collect_episodes_with, run_episode, scene_views, start_world,
+};
+pub use error::SimError;
+pub use robot::SimRobot;
+pub use tasks::{score, subtask_succeeded};
+pub use world::{ArmTarget, World, WorldConfig};

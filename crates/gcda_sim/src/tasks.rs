@@ -1,0 +1,821 @@
+//! Subtasks: randomised start states, scripted experts, geometric labels and scoring.
+//!
+//! Experts demonstrate like a teleoperator: a smooth minimum-jerk approach (duration, via-point
+//! and height vary per episode) aimed at where the target *was* when the approach started — the
+//! global action — then closed-loop last-inch corrections that read where the target and the
+//! hand are *now* — the local action — then the grasp (and for PickCoin the lift). The hand is
+//! read as executed, so the corrections also cancel the actuation drift.
+//!
+//! Scoring follows the paper's appendix ("Scoring criteria"): GraspNeck scores 1 if the robot
+//! grasps the banana's neck (both fingers on an intact neck, gripper closed), else 0; PickCoin
+//! (no appendix entry; the paper counts successful picks) scores 1 when the object is lifted
+//! at least 2 cm and held between both fingers. SupportRight/SupportLeft (no appendix entry;
+//! the paper's failure mode is "not accurately supporting the bowl") score 1 when a pad of the
+//! effective hand touches the bowl's wall and the bowl still stands upright.
+//!
+//! Simulated: PickCoin (coin or memory card), GraspNeck, SupportRight, SupportLeft. Every other
+//! subtask returns [`SimError::UnsupportedSubtask`].
+
+use crate::error::SimError;
+use crate::objects::{self, Banana, BananaShape, ThinKind};
+use crate::world::{ArmTarget, World, WorldConfig, pose_to_iso};
+use gcda_types::{ArmPose, ArmSide, ArmState, Bimanual, SubtaskId, TaskId};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+use serde::Serialize;
+
+/// PickCoin squeezes with the pad spring alone (about 0.3 N on a 22 mm coin, ample for 9 g):
+/// a firmer squeeze pops a 2 mm coin out from between flat pads in rapier.
+const THIN_GRIP_FORCE_N: f32 = 0.0;
+
+/// Options of the task generators.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TaskConfig {
+    /// The world (physics step, layout, actuation, grippers, camera preset).
+    pub world: WorldConfig,
+    /// PickCoin's object.
+    pub thin: ThinKind,
+    /// Finger force cap used for PickCoin, newtons.
+    pub thin_grip_force_n: f32,
+    /// Finger force cap used for GraspNeck, newtons (the neck breaks at 8-10 N of squeeze).
+    pub neck_grip_force_n: f32,
+    /// Fewest and most distractors on the table.
+    pub distractors: [usize; 2],
+    /// Longest demonstration, ticks.
+    pub max_ticks: usize,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            world: WorldConfig::default(),
+            thin: ThinKind::Coin,
+            thin_grip_force_n: THIN_GRIP_FORCE_N,
+            neck_grip_force_n: 4.0,
+            distractors: [0, 3],
+            max_ticks: 60,
+        }
+    }
+}
+
+/// What the expert does this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExpertCommand {
+    /// Targets for both arms.
+    pub targets: Bimanual<ArmTarget>,
+    /// The point the operator attends (drives the eye tracker), world frame.
+    pub look_at_m: Vector,
+    /// True when the demonstration is over: this command is not executed, the current state is
+    /// the goal state `s_T`.
+    pub done: bool,
+}
+
+/// A scripted demonstrator.
+pub trait Expert: Send {
+    /// The command for the current tick.
+    fn step(&mut self, world: &World) -> ExpertCommand;
+}
+
+/// A subtask ready to run: the world in its start state and the expert.
+pub struct TaskSetup {
+    /// The world.
+    pub world: World,
+    /// The demonstrator.
+    pub expert: Box<dyn Expert>,
+    /// Where the operator looks at the start (their own hand).
+    pub look_start_m: Vector,
+    /// The arm whose end-effector decides the global/local boundary.
+    pub effective_arm: ArmSide,
+}
+
+/// Tool pointing straight down (`roll = pi`) with yaw `yaw_rad`.
+pub fn tool_down(position_m: [f32; 3], yaw_rad: f32) -> ArmPose {
+    ArmPose {
+        position_m,
+        euler_rad: [std::f32::consts::PI, 0.0, yaw_rad],
+    }
+}
+
+/// The gcda pose of a rapier position and rotation.
+pub fn pose_of(p: Vector, r: Rotation) -> ArmPose {
+    let m = Matrix::from_quat(r);
+    let rot = [
+        [m.x_axis.x, m.y_axis.x, m.z_axis.x],
+        [m.x_axis.y, m.y_axis.y, m.z_axis.y],
+        [m.x_axis.z, m.y_axis.z, m.z_axis.z],
+    ];
+    ArmPose::from_rotation_matrix(p.into(), &rot)
+}
+
+/// Minimum-jerk time scaling `10 t^3 - 15 t^4 + 6 t^5`.
+pub fn min_jerk(t: f32) -> f32 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+fn clamp_norm(v: Vector, max: f32) -> Vector {
+    let n = v.length();
+    if n > max && n > 0.0 { v * (max / n) } else { v }
+}
+
+/// A smooth approach: minimum-jerk from `start` to `goal` over `ticks`, bowed through a via
+/// offset, with the gripper pre-shaped on the way.
+#[derive(Debug, Clone, Copy)]
+struct Approach {
+    start: Pose,
+    goal: Pose,
+    via_m: Vector,
+    ticks: usize,
+    /// Time-warp exponent: < 1 starts fast and lands slowly, > 1 the opposite.
+    warp: f32,
+    gripper_from: f32,
+    gripper_to: f32,
+}
+
+impl Approach {
+    fn at(&self, k: usize) -> (ArmPose, f32) {
+        let tau = ((k + 1) as f32 / self.ticks as f32)
+            .clamp(0.0, 1.0)
+            .powf(self.warp);
+        let s = min_jerk(tau);
+        let p = self.start.translation.lerp(self.goal.translation, s)
+            + self.via_m * (std::f32::consts::PI * tau).sin();
+        let r = self.start.rotation.slerp(self.goal.rotation, s);
+        (
+            pose_of(p, r),
+            self.gripper_from + (self.gripper_to - self.gripper_from) * s,
+        )
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Phase {
+    Approach(usize),
+    Local(usize),
+    Close(usize),
+    Lift(usize),
+    Done,
+}
+
+fn random_approach(
+    rng: &mut ChaCha8Rng,
+    start: Pose,
+    goal: Pose,
+    gripper_from: f32,
+    gripper_to: f32,
+) -> Approach {
+    let dist = (goal.translation - start.translation).length();
+    let ticks = ((dist / rng.random_range(0.04..0.07)).round() as usize).clamp(5, 14);
+    let dir = (goal.translation - start.translation).normalize_or(Vector::X);
+    let side = dir.cross(Vector::Z).normalize_or(Vector::Y);
+    let via = side * rng.random_range(-0.04..0.04) + Vector::Z * rng.random_range(0.0..0.04);
+    Approach {
+        start,
+        goal,
+        via_m: via,
+        ticks,
+        warp: rng.random_range(0.8..1.25),
+        gripper_from,
+        gripper_to,
+    }
+}
+
+fn hold(world: &World, side: ArmSide) -> ArmTarget {
+    ArmTarget {
+        pose: world.tool_pose(side),
+        gripper: world.state().get(side).gripper,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// PickCoin
+
+struct PickCoinExpert {
+    phase: Phase,
+    approach: Approach,
+    goal_rot: Rotation,
+    grasp_clearance_m: f32,
+    gain: f32,
+    left: ArmTarget,
+    last: ArmTarget,
+    lift_step_m: f32,
+    prev_gap_m: f32,
+}
+
+impl PickCoinExpert {
+    fn coin(&self, world: &World) -> Vector {
+        world
+            .scene
+            .thin
+            .and_then(|t| world.physics.bodies.get(t.body))
+            .map(|b| b.translation())
+            .unwrap_or(Vector::ZERO)
+    }
+}
+
+impl Expert for PickCoinExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let coin = self.coin(world);
+        let mut done = false;
+        let right = match self.phase {
+            Phase::Approach(k) => {
+                let (pose, g) = self.approach.at(k);
+                self.phase = if k + 1 >= self.approach.ticks {
+                    Phase::Local(0)
+                } else {
+                    Phase::Approach(k + 1)
+                };
+                ArmTarget { pose, gripper: g }
+            }
+            Phase::Local(k) => {
+                let meas = world.tool_iso(ArmSide::Right).translation;
+                let goal = Vector::new(coin.x, coin.y, self.grasp_clearance_m);
+                let err = goal - meas;
+                let lateral = Vector::new(err.x, err.y, 0.0);
+                let converged = lateral.length() < 0.0012 && err.z.abs() < 0.0003;
+                self.phase = if converged || k >= 20 {
+                    Phase::Close(0)
+                } else {
+                    Phase::Local(k + 1)
+                };
+                let mut step = clamp_norm(lateral * self.gain, 0.008);
+                step.z = if lateral.length() < 0.006 {
+                    err.z.clamp(-0.012, 0.012)
+                } else {
+                    (err.z * 0.3).clamp(-0.006, 0.006)
+                };
+                let next = if converged { meas + err } else { meas + step };
+                ArmTarget {
+                    pose: pose_of(next, self.goal_rot),
+                    gripper: self.last.gripper,
+                }
+            }
+            Phase::Close(k) => {
+                // Wait until the fingers have stopped moving (the grip has settled).
+                let gap = world.finger_gap_m(ArmSide::Right);
+                let settled = k >= 1 && (gap - self.prev_gap_m).abs() < 0.0003;
+                self.prev_gap_m = gap;
+                self.phase = if settled || k >= 6 {
+                    Phase::Lift(0)
+                } else {
+                    Phase::Close(k + 1)
+                };
+                // Close and keep the fingertips at the table (the hand creeps otherwise).
+                let mut t = ArmTarget {
+                    gripper: 1.0,
+                    ..self.last
+                };
+                let z_now = world.tool_pose(ArmSide::Right).position_m[2];
+                t.pose.position_m[2] = z_now + (self.grasp_clearance_m - z_now);
+                t
+            }
+            Phase::Lift(k) => {
+                self.phase = if k >= 2 { Phase::Done } else { Phase::Lift(k + 1) };
+                let mut t = self.last;
+                t.pose.position_m[2] += self.lift_step_m;
+                t
+            }
+            Phase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = right;
+        ExpertCommand {
+            targets: Bimanual::new(self.left, right),
+            look_at_m: coin,
+            done,
+        }
+    }
+}
+
+fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let table = objects::random_table(&mut rng);
+    let left0 = ArmState {
+        pose: tool_down([-0.32, -0.05, 0.30], 0.0),
+        gripper: 0.0,
+    };
+    let right0 = ArmState {
+        pose: tool_down(
+            [
+                rng.random_range(0.20..0.30),
+                rng.random_range(-0.12..0.0),
+                rng.random_range(0.22..0.34),
+            ],
+            rng.random_range(-0.5..0.5),
+        ),
+        gripper: 0.0,
+    };
+    let wcfg = WorldConfig {
+        seed: seed ^ 0x5eed_ac70,
+        ..cfg.world
+    };
+    let mut world = World::new(wcfg, &Bimanual::new(left0, right0), table)?;
+    // A thin object is pinched gently (a firm squeeze pops a 2 mm coin out of flat pads).
+    world.set_gripper_max_force(ArmSide::Right, cfg.thin_grip_force_n);
+    let xy = [rng.random_range(-0.10..0.12), rng.random_range(0.0..0.20)];
+    let yaw = rng.random_range(-1.5..1.5);
+    let thin = objects::add_thin(&mut world.physics, cfg.thin, xy, yaw, &mut rng);
+    world.scene.thin = Some(thin);
+    let n_d = rng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    let avoid = [xy, [0.25, -0.05], [-0.32, -0.05]];
+    world.scene.distractors = objects::add_distractors(&mut world.physics, n_d, &avoid, 0.09, &mut rng);
+    // Let everything settle on the table (not recorded).
+    let h = Bimanual::new(ArmTarget::from(left0), ArmTarget::from(right0));
+    world.step_tick(&h)?;
+    let start = world.tool_iso(ArmSide::Right);
+    // Fingers close across the card's short side; a coin is grasped at any yaw.
+    let yaw_goal = match cfg.thin {
+        ThinKind::MemoryCard => thin.yaw_rad + std::f32::consts::FRAC_PI_2,
+        ThinKind::Coin => right0.pose.euler_rad[2] + rng.random_range(-0.3..0.3),
+    };
+    let goal_rot = pose_to_iso(&tool_down([0.0; 3], yaw_goal)).rotation;
+    // The operator aims at the object, a few millimetres off, and some height above it.
+    let aim = Vector::new(
+        xy[0] + rng.random_range(-0.006..0.006),
+        xy[1] + rng.random_range(-0.006..0.006),
+        rng.random_range(0.035..0.07),
+    );
+    let preshape = rng.random_range(0.0..0.2);
+    let approach = random_approach(&mut rng, start, Pose::from_parts(aim, goal_rot), 0.0, preshape);
+    let expert = PickCoinExpert {
+        phase: Phase::Approach(0),
+        approach,
+        goal_rot,
+        grasp_clearance_m: rng.random_range(-0.0004..-0.0001),
+        gain: rng.random_range(0.55..0.85),
+        left: ArmTarget::from(left0),
+        last: hold(&world, ArmSide::Right),
+        lift_step_m: rng.random_range(0.015..0.025),
+        prev_gap_m: 0.0,
+    };
+    Ok(TaskSetup {
+        look_start_m: start.translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Right,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// GraspNeck
+
+struct GraspNeckExpert {
+    phase: Phase,
+    approach: Approach,
+    yaw_ref: Vector,
+    pre_height_m: f32,
+    grip_depth_frac: f32,
+    gain: f32,
+    left: ArmTarget,
+    last: ArmTarget,
+}
+
+impl GraspNeckExpert {
+    fn neck(world: &World) -> (Vector, Vector, f32) {
+        let b: Option<&Banana> = world.scene.banana.as_ref();
+        match b.and_then(|b| {
+            b.neck_in_world(&world.physics)
+                .map(|(p, a)| (p, a, b.neck_length_m))
+        }) {
+            Some(x) => x,
+            None => (Vector::ZERO, Vector::Z, 0.03),
+        }
+    }
+
+    /// Grasp orientation: approach along the neck axis, closing axis as near `yaw_ref` as possible.
+    fn grasp_rot(&self, axis: Vector) -> Rotation {
+        let z = -axis;
+        let x = (self.yaw_ref - z * self.yaw_ref.dot(z)).normalize_or(Vector::X);
+        let y = z.cross(x);
+        Rotation::from_mat3(&Matrix::from_cols(x, y, z)).normalize()
+    }
+}
+
+impl Expert for GraspNeckExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let (tip, axis, neck_len) = Self::neck(world);
+        let mut done = false;
+        let right = match self.phase {
+            Phase::Approach(k) => {
+                let (pose, g) = self.approach.at(k);
+                self.phase = if k + 1 >= self.approach.ticks {
+                    Phase::Local(0)
+                } else {
+                    Phase::Approach(k + 1)
+                };
+                ArmTarget { pose, gripper: g }
+            }
+            Phase::Local(k) => {
+                let meas = world.tool_iso(ArmSide::Right).translation;
+                let goal = tip - axis * (self.grip_depth_frac * neck_len);
+                let err = goal - meas;
+                let axial = axis * err.dot(axis);
+                let lateral = err - axial;
+                let converged = lateral.length() < 0.0015 && axial.length() < 0.0015;
+                self.phase = if converged || k >= 20 {
+                    Phase::Close(0)
+                } else {
+                    Phase::Local(k + 1)
+                };
+                let mut step = clamp_norm(lateral * self.gain, 0.008);
+                let ax = if lateral.length() < 0.004 {
+                    clamp_norm(axial, 0.012)
+                } else {
+                    clamp_norm(axial * 0.2, 0.004)
+                };
+                // Never descend below the pre-grasp height while far off the axis.
+                step += ax;
+                let next = if converged { meas + err } else { meas + step };
+                ArmTarget {
+                    pose: pose_of(next, self.grasp_rot(axis)),
+                    gripper: self.last.gripper,
+                }
+            }
+            Phase::Close(k) => {
+                self.phase = if k >= 1 { Phase::Done } else { Phase::Close(k + 1) };
+                ArmTarget {
+                    gripper: 1.0,
+                    ..self.last
+                }
+            }
+            Phase::Lift(_) | Phase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = right;
+        let _ = self.pre_height_m;
+        ExpertCommand {
+            targets: Bimanual::new(self.left, right),
+            look_at_m: tip - axis * (0.5 * neck_len),
+            done,
+        }
+    }
+}
+
+fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let table = objects::random_table(&mut rng);
+    let shape = BananaShape::random(&mut rng);
+    // Left hand holds the banana (the state after PickUp), tool pointing to the right.
+    let hold_yaw: f32 = rng.random_range(-0.25..0.25);
+    let left_rot = Rotation::from_rotation_z(hold_yaw)
+        * Rotation::from_mat3(&Matrix::from_cols(Vector::Y, Vector::Z, Vector::X));
+    let left_pos = Vector::new(
+        rng.random_range(-0.10..-0.04),
+        rng.random_range(0.02..0.10),
+        rng.random_range(0.10..0.14),
+    );
+    let left0 = ArmState {
+        pose: pose_of(left_pos, left_rot),
+        gripper: 0.5,
+    };
+    let right0 = ArmState {
+        pose: tool_down(
+            [
+                rng.random_range(0.20..0.30),
+                rng.random_range(-0.10..0.02),
+                rng.random_range(0.32..0.42),
+            ],
+            rng.random_range(-0.4..0.4),
+        ),
+        gripper: 0.0,
+    };
+    let wcfg = WorldConfig {
+        seed: seed ^ 0x5eed_ba7a,
+        ..cfg.world
+    };
+    let mut world = World::new(wcfg, &Bimanual::new(left0, right0), table)?;
+    world.set_gripper_max_force(ArmSide::Right, cfg.neck_grip_force_n);
+    // Banana frame: starts along +z, bends to +x; lean it so the neck points up, turn its bend.
+    let bend = shape.length_m / shape.curvature_radius_m;
+    let lean = rng.random_range(0.65..0.85) * bend + rng.random_range(-0.1..0.1);
+    let banana_rot =
+        Rotation::from_rotation_z(rng.random_range(-0.5..0.5)) * Rotation::from_rotation_y(-lean);
+    let left_iso = world.tool_iso(ArmSide::Left);
+    let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
+    let (grip_local, _) = shape.axis_at(0.25 * shape.length_m);
+    let banana_pos = grip_world - banana_rot * grip_local;
+    let banana_pose = Pose::from_parts(banana_pos, banana_rot);
+    let banana = objects::add_banana(&mut world.physics, &shape, banana_pose);
+    let hand_from_banana = left_iso.inverse() * banana_pose;
+    let joint = FixedJointBuilder::new()
+        .local_frame1(hand_from_banana)
+        .local_frame2(Pose::IDENTITY)
+        .contacts_enabled(false);
+    world
+        .physics
+        .insert_impulse_joint(world.hand_body(ArmSide::Left), banana.body, joint);
+    world.scene.banana = Some(banana);
+    let n_d = rng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    let avoid = [[left_pos.x, left_pos.y], [0.25, -0.05], [-0.32, -0.05]];
+    world.scene.distractors = objects::add_distractors(&mut world.physics, n_d, &avoid, 0.09, &mut rng);
+    let h = Bimanual::new(ArmTarget::from(left0), ArmTarget::from(right0));
+    world.step_tick(&h)?;
+    let start = world.tool_iso(ArmSide::Right);
+    let (tip, axis, _) = GraspNeckExpert::neck(&world);
+    let yaw_ref = Rotation::from_rotation_z(rng.random_range(-0.4..0.4)) * (start.rotation * Vector::X);
+    let mut expert = GraspNeckExpert {
+        phase: Phase::Approach(0),
+        approach: random_approach(&mut rng, start, start, 0.0, 0.0),
+        yaw_ref,
+        pre_height_m: rng.random_range(0.05..0.08),
+        grip_depth_frac: rng.random_range(0.6..0.75),
+        gain: rng.random_range(0.55..0.85),
+        left: ArmTarget::from(left0),
+        last: hold(&world, ArmSide::Right),
+    };
+    let aim = tip
+        + axis * expert.pre_height_m
+        + Vector::new(
+            rng.random_range(-0.006..0.006),
+            rng.random_range(-0.006..0.006),
+            0.0,
+        );
+    let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
+    let preshape = rng.random_range(0.3..0.45);
+    expert.approach = random_approach(&mut rng, start, goal, 0.0, preshape);
+    Ok(TaskSetup {
+        look_start_m: start.translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Right,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// MoveBowl: SupportRight / SupportLeft
+
+/// Moves one hand (gripper closed into a paddle, tool down) against the bowl's outer wall on
+/// its side, at 40 % of the wall height; the other hand holds still.
+struct SupportExpert {
+    side: ArmSide,
+    phase: Phase,
+    approach: Approach,
+    rot: Rotation,
+    height_frac: f32,
+    gain: f32,
+    other: ArmTarget,
+    last: ArmTarget,
+}
+
+impl SupportExpert {
+    fn bowl(world: &World) -> (Vector, f32, f32) {
+        let b = world.scene.bowl.as_ref();
+        match b.and_then(|b| {
+            world
+                .physics
+                .bodies
+                .get(b.body)
+                .map(|body| (body.translation(), b.radius_m, b.height_m))
+        }) {
+            Some(x) => x,
+            None => (Vector::ZERO, 0.07, 0.06),
+        }
+    }
+
+    /// The contact point: the pad's inner face on the wall, pad centred on the radial line.
+    fn goal(world: &World, side: ArmSide, height_frac: f32) -> Vector {
+        let (c, r, h) = Self::bowl(world);
+        let out = match side {
+            ArmSide::Right => Vector::X,
+            ArmSide::Left => -Vector::X,
+        };
+        // Closed pads form a 10 mm paddle centred on the TCP: its face is 5 mm from the TCP.
+        Vector::new(c.x, c.y, 0.0) + out * (r + 0.005) + Vector::Z * (height_frac * h)
+    }
+}
+
+impl Expert for SupportExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let goal = Self::goal(world, self.side, self.height_frac);
+        let mut done = false;
+        let hand = match self.phase {
+            Phase::Approach(k) => {
+                let (pose, g) = self.approach.at(k);
+                self.phase = if k + 1 >= self.approach.ticks {
+                    Phase::Local(0)
+                } else {
+                    Phase::Approach(k + 1)
+                };
+                ArmTarget { pose, gripper: g }
+            }
+            Phase::Local(k) => {
+                let meas = world.tool_iso(self.side).translation;
+                let err = goal - meas;
+                let converged = err.length() < 0.0015;
+                self.phase = if converged || k >= 20 {
+                    Phase::Close(0)
+                } else {
+                    Phase::Local(k + 1)
+                };
+                // Come down beside the wall (1.5 cm out) first, then move in horizontally.
+                let out = (goal - Self::bowl(world).0).with_z(0.0).normalize_or(Vector::X);
+                let standoff = if err.z.abs() > 0.003 { 0.015 } else { 0.0 };
+                let step = clamp_norm((goal + out * standoff - meas) * self.gain, 0.015);
+                let next = if converged { meas + err } else { meas + step };
+                ArmTarget {
+                    pose: pose_of(next, self.rot),
+                    gripper: 1.0,
+                }
+            }
+            Phase::Close(k) => {
+                // Press 1 mm into the wall so the pad rests on it.
+                let meas = world.tool_iso(self.side).translation;
+                let inward = (Vector::new(goal.x, goal.y, 0.0) - Vector::new(meas.x, meas.y, 0.0))
+                    .normalize_or(Vector::ZERO);
+                self.phase = if k >= 1 { Phase::Done } else { Phase::Close(k + 1) };
+                let (c, _, _) = Self::bowl(world);
+                let to_centre = Vector::new(c.x - meas.x, c.y - meas.y, 0.0).normalize_or(inward);
+                ArmTarget {
+                    pose: pose_of(goal + to_centre * 0.001, self.rot),
+                    gripper: 1.0,
+                }
+            }
+            Phase::Lift(_) | Phase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = hand;
+        let targets = match self.side {
+            ArmSide::Right => Bimanual::new(self.other, hand),
+            ArmSide::Left => Bimanual::new(hand, self.other),
+        };
+        ExpertCommand {
+            targets,
+            look_at_m: goal,
+            done,
+        }
+    }
+}
+
+fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ((side == ArmSide::Left) as u64) << 40);
+    let table = objects::random_table(&mut rng);
+    let xy = [rng.random_range(-0.05..0.06), rng.random_range(0.04..0.16)];
+    let radius = rng.random_range(0.06..0.08);
+    let height = rng.random_range(0.05..0.07);
+    let height_frac = rng.random_range(0.35..0.55);
+    let park = |s: ArmSide| match s {
+        ArmSide::Left => [-0.32, -0.05, 0.30],
+        ArmSide::Right => [0.32, -0.05, 0.30],
+    };
+    let start_of = |s: ArmSide, rng: &mut ChaCha8Rng| {
+        let p = park(s);
+        ArmState {
+            pose: tool_down(
+                [
+                    p[0] + rng.random_range(-0.04..0.04),
+                    p[1] + rng.random_range(-0.06..0.04),
+                    p[2] + rng.random_range(-0.06..0.04),
+                ],
+                rng.random_range(-0.4..0.4),
+            ),
+            gripper: 0.0,
+        }
+    };
+    // The hand's closing axis runs tangent to the bowl (pads side by side along the wall).
+    let paddle_yaw = std::f32::consts::FRAC_PI_2;
+    let mut init = Bimanual::new(
+        start_of(ArmSide::Left, &mut rng),
+        start_of(ArmSide::Right, &mut rng),
+    );
+    if side == ArmSide::Left {
+        // SupportLeft starts with the right hand already supporting.
+        let right_goal = [xy[0] + radius + 0.005, xy[1], height_frac * height];
+        init.right = ArmState {
+            pose: tool_down(right_goal, paddle_yaw),
+            gripper: 1.0,
+        };
+    }
+    let wcfg = WorldConfig {
+        seed: seed ^ 0x5eed_b0e1,
+        ..cfg.world
+    };
+    let mut world = World::new(wcfg, &init, table)?;
+    let bowl_rgb = [
+        rng.random_range(40..220),
+        rng.random_range(40..220),
+        rng.random_range(40..220),
+    ];
+    world.scene.bowl = Some(objects::add_bowl(
+        &mut world.physics,
+        xy,
+        radius,
+        height,
+        bowl_rgb,
+    ));
+    let n_d = rng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    let avoid = [
+        xy,
+        park(ArmSide::Left)[..2].try_into().unwrap_or([0.0; 2]),
+        park(ArmSide::Right)[..2].try_into().unwrap_or([0.0; 2]),
+    ];
+    world.scene.distractors = objects::add_distractors(&mut world.physics, n_d, &avoid, 0.12, &mut rng);
+    let hold_t = init.map(|_, s| ArmTarget::from(s));
+    world.step_tick(&hold_t)?;
+    let start = world.tool_iso(side);
+    let rot = pose_to_iso(&tool_down([0.0; 3], paddle_yaw)).rotation;
+    let goal = SupportExpert::goal(&world, side, height_frac);
+    let out = match side {
+        ArmSide::Right => Vector::X,
+        ArmSide::Left => -Vector::X,
+    };
+    let aim = goal + out * rng.random_range(0.02..0.04) + Vector::Z * rng.random_range(0.05..0.08);
+    let approach = random_approach(&mut rng, start, Pose::from_parts(aim, rot), 0.0, 1.0);
+    let expert = SupportExpert {
+        side,
+        phase: Phase::Approach(0),
+        approach,
+        rot,
+        height_frac,
+        gain: rng.random_range(0.6..0.85),
+        other: hold(&world, side.other()),
+        last: hold(&world, side),
+    };
+    Ok(TaskSetup {
+        look_start_m: start.translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: side,
+    })
+}
+
+/// Builds the start state and the expert of a subtask.
+pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    match (task, subtask) {
+        (TaskId::PickCoin, SubtaskId::PickCoin) => setup_pick_coin(seed, cfg),
+        (TaskId::Banana, SubtaskId::GraspNeck) => setup_grasp_neck(seed, cfg),
+        (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
+        (TaskId::MoveBowl, SubtaskId::SupportLeft) => setup_support(ArmSide::Left, seed, cfg),
+        _ => Err(SimError::UnsupportedSubtask {
+            subtask: subtask.name(),
+            task: task.name(),
+        }),
+    }
+}
+
+fn touching(world: &World, a: ColliderHandle, b: ColliderHandle) -> bool {
+    world
+        .physics
+        .contact_pair(a, b)
+        .is_some_and(|p| p.has_any_active_contact())
+}
+
+/// The appendix score (0 / 0.5 / 1) of a subtask from the world state at its end.
+pub fn score(subtask: SubtaskId, world: &World) -> f32 {
+    let fingers = world.finger_colliders(ArmSide::Right);
+    let closed = world.state().right.gripper >= 0.9;
+    match subtask {
+        SubtaskId::PickCoin => {
+            let Some(thin) = world.scene.thin else { return 0.0 };
+            let Some(body) = world.physics.bodies.get(thin.body) else {
+                return 0.0;
+            };
+            let lifted = body.translation().z > thin.half_thickness_m + 0.02;
+            let held = fingers.iter().all(|&f| touching(world, f, thin.collider));
+            if lifted && held && closed { 1.0 } else { 0.0 }
+        }
+        SubtaskId::GraspNeck => {
+            let Some(banana) = world.scene.banana.as_ref() else {
+                return 0.0;
+            };
+            let held = fingers.iter().all(|&f| touching(world, f, banana.neck));
+            if held && closed && !banana.neck_broken {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        SubtaskId::SupportRight | SubtaskId::SupportLeft => {
+            let side = if subtask == SubtaskId::SupportRight {
+                ArmSide::Right
+            } else {
+                ArmSide::Left
+            };
+            let Some(bowl) = world.scene.bowl.as_ref() else {
+                return 0.0;
+            };
+            let pads = world.finger_colliders(side);
+            let touch = pads
+                .iter()
+                .any(|&f| bowl.colliders.iter().any(|&c| touching(world, f, c)));
+            let upright = world
+                .physics
+                .bodies
+                .get(bowl.body)
+                .is_some_and(|b| (b.rotation() * Vector::Z).z > 0.97);
+            if touch && upright { 1.0 } else { 0.0 }
+        }
+        _ => 0.0,
+    }
+}
+
+/// The subtask success detector: score above 0.5 (the paper's success rate criterion).
+pub fn subtask_succeeded(subtask: SubtaskId, world: &World) -> bool {
+    score(subtask, world) > 0.5
+}

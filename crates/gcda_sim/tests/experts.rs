@@ -1,0 +1,231 @@
+//! End-to-end behaviour of the PickCoin and GraspNeck pipelines: expert success, determinism,
+//! labels, reachable failures and the drift of open-loop relative replay.
+
+use gcda_sim::collect::{CollectConfig, collect_episodes_with, episode_seed, run_episode};
+use gcda_sim::objects::ThinKind;
+use gcda_sim::tasks::{self, score};
+use gcda_sim::world::ArmTarget;
+use gcda_types::{ActionTypeLabel, ArmSide, Bimanual, SubtaskId, TaskId, VisionPreset};
+use std::hash::{Hash, Hasher};
+
+fn no_images() -> CollectConfig {
+    let mut cfg = CollectConfig::new(VisionPreset::SIM);
+    cfg.images = false;
+    cfg
+}
+
+fn success_rate(task: TaskId, sub: SubtaskId, cfg: &CollectConfig, n: usize, seed: u64) -> f32 {
+    let ok = (0..n)
+        .filter(|&i| {
+            run_episode(task, sub, episode_seed(seed, i), cfg)
+                .map(|o| o.score > 0.5)
+                .unwrap_or(false)
+        })
+        .count();
+    ok as f32 / n as f32
+}
+
+#[test]
+fn pick_coin_expert_succeeds() {
+    let rate = success_rate(TaskId::PickCoin, SubtaskId::PickCoin, &no_images(), 24, 1001);
+    assert!(rate >= 0.95, "PickCoin expert success {rate}");
+}
+
+#[test]
+fn pick_memory_card_expert_succeeds() {
+    let mut cfg = no_images();
+    cfg.task.thin = ThinKind::MemoryCard;
+    let rate = success_rate(TaskId::PickCoin, SubtaskId::PickCoin, &cfg, 12, 2002);
+    assert!(rate >= 0.9, "memory-card expert success {rate}");
+}
+
+#[test]
+fn grasp_neck_expert_succeeds() {
+    let rate = success_rate(TaskId::Banana, SubtaskId::GraspNeck, &no_images(), 24, 3003);
+    assert!(rate >= 0.95, "GraspNeck expert success {rate}");
+}
+
+#[test]
+fn support_experts_touch_the_bowl() {
+    for sub in [SubtaskId::SupportRight, SubtaskId::SupportLeft] {
+        let rate = success_rate(TaskId::MoveBowl, sub, &no_images(), 12, 4004);
+        assert!(rate >= 0.9, "{sub} expert success {rate}");
+    }
+}
+
+fn episode_hash(e: &gcda_data::Episode) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for f in &e.frames {
+        f.images.left.data.hash(&mut h);
+        f.images.right.data.hash(&mut h);
+        if let Some(fv) = &f.fovea {
+            fv.left.data.hash(&mut h);
+            fv.right.data.hash(&mut h);
+        }
+        for v in f
+            .state
+            .encode()
+            .iter()
+            .chain(f.action.encode().iter())
+            .chain(f.gaze.encode().iter())
+        {
+            v.to_bits().hash(&mut h);
+        }
+        f.action_type.to_i64().hash(&mut h);
+    }
+    h.finish()
+}
+
+#[test]
+fn same_seed_gives_identical_episodes() {
+    let cfg = CollectConfig::new(VisionPreset::SIM);
+    let mut hashes = vec![];
+    for _ in 0..2 {
+        let mut eps = vec![];
+        collect_episodes_with(&cfg, TaskId::PickCoin, SubtaskId::PickCoin, 2, 77, |e| {
+            eps.push(e);
+            Ok::<(), std::io::Error>(())
+        })
+        .unwrap();
+        hashes.push(eps.iter().map(episode_hash).collect::<Vec<_>>());
+    }
+    assert_eq!(hashes[0], hashes[1]);
+    assert_ne!(hashes[0][0], hashes[0][1], "different episodes must differ");
+}
+
+#[test]
+fn episodes_carry_images_gaze_and_geometric_labels() {
+    let cfg = CollectConfig::new(VisionPreset::SIM);
+    let out = run_episode(TaskId::Banana, SubtaskId::GraspNeck, 5, &cfg).unwrap();
+    let ep = &out.episode;
+    assert_eq!(out.score, 1.0);
+    assert_eq!(ep.meta.goal_frame, ep.frames.len() - 1);
+    let p = VisionPreset::SIM;
+    for f in &ep.frames {
+        assert_eq!(
+            (f.images.left.width, f.images.left.height),
+            (p.global.width, p.global.height)
+        );
+        let fv = f.fovea.as_ref().unwrap();
+        assert_eq!((fv.right.width, fv.right.height), (p.fovea.width, p.fovea.height));
+        assert!(!f.images.left.is_all_zero());
+        assert!(f.gaze.left_px[0] >= 0.0 && f.gaze.left_px[0] < p.raw.width as f32);
+    }
+    // a_t = s_{t+1} - s_t, zero at the end.
+    let n = ep.frames.len();
+    let s1 = ep.frames[0].state.apply(&ep.frames[0].action);
+    assert!((s1.right.pose.position_m[2] - ep.frames[1].state.right.pose.position_m[2]).abs() < 1e-5);
+    assert_eq!(ep.frames[n - 1].action.encode(), [0.0; 14]);
+    // Global first, then local once the hand is in the fovea, and local at the end.
+    let labels: Vec<_> = ep.frames.iter().map(|f| f.action_type).collect();
+    assert_eq!(labels[0], ActionTypeLabel::Global);
+    assert_eq!(labels[n - 1], ActionTypeLabel::Local);
+    let switches = labels.windows(2).filter(|w| w[0] != w[1]).count();
+    assert_eq!(switches, 1, "{labels:?}");
+}
+
+#[test]
+fn squeezing_the_neck_too_hard_breaks_it() {
+    let cfg = no_images();
+    let mut setup = tasks::setup(TaskId::Banana, SubtaskId::GraspNeck, 11, &cfg.task).unwrap();
+    setup.world.set_gripper_max_force(ArmSide::Right, 40.0);
+    for _ in 0..cfg.task.max_ticks {
+        let cmd = setup.expert.step(&setup.world);
+        if cmd.done {
+            break;
+        }
+        setup.world.step_tick(&cmd.targets).unwrap();
+    }
+    let banana = setup.world.scene.banana.as_ref().unwrap();
+    assert!(banana.neck_broken, "max squeeze {} N", banana.max_squeeze_n);
+    assert_eq!(score(SubtaskId::GraspNeck, &setup.world), 0.0);
+    // The same start with the normal 10 N gripper succeeds.
+    let ok = run_episode(TaskId::Banana, SubtaskId::GraspNeck, 11, &cfg).unwrap();
+    assert_eq!(ok.score, 1.0);
+}
+
+#[test]
+fn closing_beside_the_neck_misses() {
+    let cfg = no_images();
+    let demo = run_episode(TaskId::Banana, SubtaskId::GraspNeck, 12, &cfg)
+        .unwrap()
+        .episode;
+    let mut setup = tasks::setup(TaskId::Banana, SubtaskId::GraspNeck, 12, &cfg.task).unwrap();
+    // Replay the demonstrated states, 2.5 cm to the side of the neck (across the finger width).
+    for f in &demo.frames[1..] {
+        let mut t = Bimanual::new(ArmTarget::from(f.state.left), ArmTarget::from(f.state.right));
+        let r = t.right.pose.rotation_matrix();
+        for (p, row) in t.right.pose.position_m.iter_mut().zip(r.iter()) {
+            *p += 0.025 * row[1];
+        }
+        setup.world.step_tick(&t).unwrap();
+    }
+    assert_eq!(score(SubtaskId::GraspNeck, &setup.world), 0.0);
+}
+
+/// The drift problem: replaying a demonstration's actions as relative moves ends farther from
+/// its goal than replaying its absolute states, with the same imperfect actuation.
+#[test]
+fn relative_replay_drifts_more_than_absolute_replay() {
+    let cfg = no_images();
+    let (mut abs_err, mut rel_err) = (0.0f32, 0.0f32);
+    let n = 5;
+    for i in 0..n {
+        let seed = episode_seed(4242, i);
+        let demo = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, seed, &cfg)
+            .unwrap()
+            .episode;
+        let goal = demo.frames.last().unwrap().state.right.pose.position_m;
+        for relative in [false, true] {
+            let mut setup = tasks::setup(TaskId::PickCoin, SubtaskId::PickCoin, seed, &cfg.task).unwrap();
+            setup.world.reseed_actuation(seed ^ 0xabcdef);
+            for t in 0..demo.frames.len() - 1 {
+                let target = if relative {
+                    setup.world.state().apply(&demo.frames[t].action)
+                } else {
+                    demo.frames[t + 1].state
+                };
+                setup
+                    .world
+                    .step_tick(&target.map(|_, s| ArmTarget::from(s)))
+                    .unwrap();
+            }
+            let p = setup.world.tool_pose(ArmSide::Right).position_m;
+            let e = (0..3).map(|k| (p[k] - goal[k]).powi(2)).sum::<f32>().sqrt();
+            if relative {
+                rel_err += e / n as f32
+            } else {
+                abs_err += e / n as f32
+            }
+        }
+    }
+    assert!(
+        rel_err > 2.0 * abs_err,
+        "relative replay {rel_err} m vs absolute {abs_err} m"
+    );
+    assert!(
+        abs_err < 0.003,
+        "absolute replay lands near the goal: {abs_err} m"
+    );
+}
+
+#[test]
+fn sink_errors_stop_the_collection() {
+    let mut seen = 0;
+    let err = collect_episodes_with(&no_images(), TaskId::PickCoin, SubtaskId::PickCoin, 3, 9, |_| {
+        seen += 1;
+        Err(std::io::Error::other("disk full"))
+    })
+    .unwrap_err();
+    assert_eq!(seen, 1);
+    assert!(
+        matches!(err, gcda_sim::SimError::Sink { episode: 0, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("disk full"), "{err}");
+    let unsupported = run_episode(TaskId::Banana, SubtaskId::PeelRight, 1, &no_images()).unwrap_err();
+    assert!(
+        matches!(unsupported, gcda_sim::SimError::UnsupportedSubtask { .. }),
+        "{unsupported}"
+    );
+}
