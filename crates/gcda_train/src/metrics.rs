@@ -2,6 +2,7 @@
 
 use crate::error::{Result, TrainError};
 use crate::rundir::write_atomic;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -158,7 +159,6 @@ fn draw<DB: DrawingBackend>(
     if !lo.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
-    let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14)];
     let mut builder = ChartBuilder::on(root);
     builder
         .caption(title, ("sans-serif", 20))
@@ -166,56 +166,51 @@ fn draw<DB: DrawingBackend>(
         .x_label_area_size(36)
         .y_label_area_size(64);
     if log_y && lo > 0.0 {
-        let mut chart = builder
+        let chart = builder
             .build_cartesian_2d(0f64..max_x, (lo * 0.9..hi * 1.1).log_scale())
             .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc("epoch")
-            .draw()
-            .map_err(|e| err(&e))?;
-        for ((name, pts), colour) in series.iter().zip(colours) {
-            chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0 as f64, p.1)),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .draw()
-            .map_err(|e| err(&e))?;
+        draw_lines(chart, series)?;
     } else {
         let pad = ((hi - lo) * 0.05).max(1e-9);
-        let mut chart = builder
+        let chart = builder
             .build_cartesian_2d(0f64..max_x, lo - pad..hi + pad)
             .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc("epoch")
-            .draw()
-            .map_err(|e| err(&e))?;
-        for ((name, pts), colour) in series.iter().zip(colours) {
-            chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0 as f64, p.1)),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .draw()
-            .map_err(|e| err(&e))?;
+        draw_lines(chart, series)?;
     }
     root.present().map_err(|e| err(&e))
+}
+
+/// Mesh, one line per split (train blue, val orange) and the legend, on a linear or log y axis.
+fn draw_lines<'a, DB, Y>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    series: &BTreeMap<&str, Vec<(usize, f64)>>,
+) -> std::result::Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14)];
+    chart
+        .configure_mesh()
+        .x_desc("epoch")
+        .draw()
+        .map_err(|e| err(&e))?;
+    for ((name, pts), colour) in series.iter().zip(colours) {
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0 as f64, p.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .draw()
+        .map_err(|e| err(&e))
 }
 
 #[cfg(test)]
