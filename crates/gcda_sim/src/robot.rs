@@ -55,8 +55,6 @@ impl Robot for SimRobot {
             Command::PoseTarget(s) => *s,
             Command::Delta(a) => now.apply(a),
             Command::Hold => now,
-            #[allow(unreachable_patterns)]
-            _ => now,
         };
         let targets = Bimanual::from_fn(|side: ArmSide| ArmTarget::from(*target.get(side)));
         self.world.step_tick(&targets).map_err(to_robot_error)
