@@ -19,6 +19,9 @@ struct Provider {
     grasp: Scripted,
     peel: Scripted,
     delay: Duration,
+    /// Told the running count of policy calls (the kill test waits on it).
+    calls: Option<std::sync::mpsc::Sender<usize>>,
+    n_calls: usize,
 }
 
 impl Provider {
@@ -29,6 +32,8 @@ impl Provider {
             grasp: Scripted::new(0.1, seen),
             peel,
             delay: Duration::ZERO,
+            calls: None,
+            n_calls: 0,
         }
     }
 }
@@ -36,6 +41,10 @@ impl Provider {
 impl PolicyProvider for Provider {
     fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError> {
         std::thread::sleep(self.delay);
+        self.n_calls += 1;
+        if let Some(tx) = &self.calls {
+            let _ = tx.send(self.n_calls);
+        }
         match subtask {
             SubtaskId::GraspNeck => Ok(&mut self.grasp),
             SubtaskId::PeelNeck => Ok(&mut self.peel),
@@ -56,12 +65,24 @@ fn config() -> ServerConfig {
 
 /// A server on a free loopback port in its own runtime; dropping the runtime kills it.
 fn start(config: ServerConfig, seen: Seen, delay: Duration) -> (tokio::runtime::Runtime, SocketAddr) {
+    start_reporting(config, seen, delay, None)
+}
+
+/// As [`start`], with every policy call's running count sent to `calls`.
+fn start_reporting(
+    config: ServerConfig,
+    seen: Seen,
+    delay: Duration,
+    calls: Option<std::sync::mpsc::Sender<usize>>,
+) -> (tokio::runtime::Runtime, SocketAddr) {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
     let addr = listener.local_addr().unwrap();
+    let calls = std::sync::Mutex::new(calls);
     let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
         let mut p = Provider::new(&seen);
         p.delay = delay;
+        p.calls = calls.lock().unwrap().clone();
         Ok(Box::new(p))
     };
     rt.spawn(serve_with_listener(
@@ -243,12 +264,14 @@ fn server_killed_mid_stream_leaves_the_robot_holding() {
     let mut cfg = config();
     cfg.controller.max_steps = 1_000_000;
     cfg.subtasks = vec![SubtaskId::GraspNeck];
-    let (rt, addr) = start(cfg, robot.seen.clone(), Duration::from_millis(5));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let (rt, addr) = start_reporting(cfg, robot.seen.clone(), Duration::from_millis(5), Some(tx));
+    // Kill the server after its 5th decision: the subtask needs about 20 ticks, so the run can only
+    // end because the server dies (no timing race with a loaded machine).
     let killer = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_millis(400));
+        while rx.recv().is_ok_and(|n| n < 5) {}
         rt.shutdown_background();
     });
-    // A target the robot never reaches: the run only ends because the server dies.
     let remote = run_remote(
         &format!("http://{addr}"),
         None,
