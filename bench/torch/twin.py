@@ -5,8 +5,13 @@ scalar tokens with learned positions, post-norm Transformer encoders without dro
 of 200, sinusoidal positions on the trajectory sequence). Times batch-1 inference and one RAdam
 (decoupled weight decay) training step at batch 16, 2 threads, like the criterion benches:
 
-    python3 bench/torch/twin.py            # prints one line per (preset, network, mode)
+    python3 bench/torch/twin.py                               # both presets, inference + training
+    python3 bench/torch/twin.py --preset sim --train-only --json   # what `gcda bench train` runs
+
+Convolutions use He (Kaiming normal, fan-in) initialisation with zero bias, as gcda_nn does.
 """
+import argparse
+import json
 import math
 import statistics
 import sys
@@ -48,10 +53,19 @@ class ResNet(nn.Module):
             layers.append(ResBlock(c, co, st))
             c = co
         s.blocks = nn.Sequential(*layers)
-        s.out_dim = c
+        s.log_temperature = nn.Parameter(torch.zeros(1))
+        s.out_dim = 3 * c
 
     def forward(s, x):
-        return s.blocks(F.relu(s.stem(x))).mean(dim=(2, 3))
+        # f_t = [channel means, SpatialSoftmax (x, y) per channel], as gcda_nn::conv::ResNet.
+        m = s.blocks(F.relu(s.stem(x)))
+        b, c, h, w = m.shape
+        p = torch.softmax(m.flatten(2) / s.log_temperature.exp(), dim=2)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
+        ex = (p * xs.flatten()).sum(2)
+        ey = (p * ys.flatten()).sum(2)
+        pts = torch.stack([ex, ey], 2).flatten(1)
+        return torch.cat([m.mean(dim=(2, 3)), pts], 1)
 
 
 def mlp(d_in, d_out, hidden=200, n=3):
@@ -159,12 +173,28 @@ def median_ms(fn, n, warm=3):
     return statistics.median(ts) * 1e3
 
 
+def he_init(net):
+    for m in net.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
+            nn.init.zeros_(m.bias)
+
+
 def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", choices=["paper", "sim", "all"], default="all")
+    ap.add_argument("--train-only", action="store_true")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--json", action="store_true", help="one JSON object per network")
+    args = ap.parse_args()
     torch.manual_seed(0)
     for name, p in PRESETS.items():
+        if args.preset not in ("all", name):
+            continue
         fw, fh = p["fovea"]
         for net_name in ["local_action", "global_action"]:
             net = Local(p) if net_name == "local_action" else Global(p)
+            he_init(net)
             opt = torch.optim.RAdam(net.parameters(), lr=1e-5, weight_decay=0.01, decoupled_weight_decay=True)
 
             def run(b, lens):
@@ -174,9 +204,11 @@ def main():
                 st, gz = torch.randn(b, 20), torch.randn(b, 4)
                 return lambda: net(x, st, gz, lens)
 
-            with torch.no_grad():
-                net.eval()
-                inf = median_ms(run(1, [p["max_len"] // 2]), 20)
+            inf = float("nan")
+            if not args.train_only:
+                with torch.no_grad():
+                    net.eval()
+                    inf = median_ms(run(1, [p["max_len"] // 2]), 20)
             net.train()
             fwd = run(16, [1 + (i * 7) % p["max_len"] for i in range(16)])
 
@@ -187,9 +219,15 @@ def main():
                 loss.backward()
                 opt.step()
 
-            tr = median_ms(step, 10, warm=2)
+            tr = median_ms(step, args.steps, warm=2)
             n_params = sum(q.numel() for q in net.parameters())
-            print(f"torch {name} {net_name}: params {n_params} infer_b1 {inf:.2f} ms train_b16 {tr:.1f} ms", flush=True)
+            if args.json:
+                print(json.dumps(dict(preset=name, network=net_name, params=n_params, infer_b1_ms=inf,
+                                      train_b16_ms=tr, torch=torch.__version__, threads=torch.get_num_threads())),
+                      flush=True)
+            else:
+                print(f"torch {name} {net_name}: params {n_params} infer_b1 {inf:.2f} ms train_b16 {tr:.1f} ms",
+                      flush=True)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,14 @@ pub enum Command {
     Sim(crate::commands::sim::SimArgs),
     /// Inspect, validate and view LeRobot v3.0 datasets.
     Dataset(crate::commands::dataset::DatasetArgs),
+    /// Train every network a subtask needs (gaze, global, local, ATC, NSC, case classifier).
+    Train(crate::commands::train::TrainArgs),
+    /// Run Algorithm 1 with trained networks on the simulator and score every trial.
+    Run(crate::commands::run::RunArgs),
+    /// Serve trained networks over gRPC to a robot client (Algorithm 1 runs in the server).
+    Serve(crate::commands::serve::ServeArgs),
+    /// Benchmarks (release builds): training throughput against the PyTorch twin.
+    Bench(crate::commands::bench::BenchArgs),
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! both shapes.
 
 use crate::{NnError, Result};
-use burn::module::{Module, ModuleVisitor, Param};
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::store::{ApplyError, ModuleSnapshot, SafetensorsStore};
 use burn::tensor::Tensor;
 use serde::Serialize;
@@ -150,6 +150,36 @@ pub fn param_shapes<M: Module>(module: &M) -> BTreeMap<String, Vec<usize>> {
     };
     module.visit(&mut v);
     v.out
+}
+
+/// Gives every float parameter of `module` an id derived from `salt` and its path (FNV-1a), instead
+/// of burn's random per-process ids.
+///
+/// burn keys optimizer state by parameter id, so a network rebuilt in another process (a resumed
+/// training run) must get the same ids for its saved RAdam moments to apply to it again.
+pub fn with_path_param_ids<M: Module>(module: M, salt: u64) -> M {
+    struct Ids {
+        path: Vec<String>,
+        salt: u64,
+    }
+    impl ModuleMapper for Ids {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ self.salt;
+            for b in self.path.join(".").bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+            let (_, value, _) = param.consume();
+            Param::initialized(ParamId::from(h), value)
+        }
+    }
+    module.map(&mut Ids { path: vec![], salt })
 }
 
 #[cfg(test)]

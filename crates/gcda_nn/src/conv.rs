@@ -2,7 +2,11 @@
 //!
 //! - [`ResNet`]: the paper's "Conv module" (Fig. network (d)) for foveated vision: a strided stem
 //!   convolution, residual blocks (He et al.; two 3x3 convolutions plus an identity or 1x1 projection
-//!   shortcut), global average pooling. No batch normalisation: the paper is silent, batches are 16
+//!   shortcut), then `f_t` = the global average of the last feature map (what is in view) next to
+//!   its SpatialSoftmax feature points (where it is). Paper-silent: average pooling alone keeps no
+//!   location, and the local-action network, whose only input is the fovea, did not learn at all with
+//!   it (GraspNeck, sim preset, lr 1e-3: validation action MSE 0.674 -> 0.674 over two epochs, the
+//!   constant predictor's). No batch normalisation: the paper is silent, batches are 16
 //!   and the networks run at batch 1 in the loop, where batch statistics would differ from training.
 //! - [`KeypointEncoder`]: the gaze predictor's (and the Dual-resolution ablation's) five plain
 //!   convolutions with ReLU followed by a [`SpatialSoftmax`] (Kim et al. 2021, Finn et al.).
@@ -42,9 +46,14 @@ pub struct ResNetConfig {
 }
 
 impl ResNetConfig {
-    /// Width of the pooled feature vector `f_t`.
-    pub fn out_dim(&self) -> usize {
+    /// Channels of the last feature map.
+    pub fn channels(&self) -> usize {
         self.blocks.last().map_or(self.stem_channels, |b| b.channels)
+    }
+
+    /// Width of the feature vector `f_t`: `channels` averages plus `2 * channels` feature points.
+    pub fn out_dim(&self) -> usize {
+        3 * self.channels()
     }
 
     /// Rejects zero channels/strides.
@@ -89,6 +98,7 @@ impl ResNetConfig {
         ResNet {
             stem,
             blocks,
+            spatial_softmax: SpatialSoftmax::new(rng, device),
             in_channels: self.in_channels,
         }
     }
@@ -139,27 +149,31 @@ impl ResBlock {
     }
 }
 
-/// Residual conv module with global average pooling.
+/// Residual conv module; `f_t` = global average and SpatialSoftmax points of the last map.
 #[derive(Module, Debug)]
 pub struct ResNet {
     /// Stem convolution.
     pub stem: Conv2d,
     /// Residual blocks.
     pub blocks: Vec<ResBlock>,
+    /// Feature points of the last map.
+    pub spatial_softmax: SpatialSoftmax,
     /// Expected input channels.
     pub in_channels: usize,
 }
 
 impl ResNet {
-    /// The pooled feature vector `f_t`.
+    /// The feature vector `f_t`: `[mean of each channel, (x, y) feature point of each channel]`.
     ///
     /// # Shapes
     /// - `xs`: `[b, in_channels, h, w]`
-    /// - returns `[b, out_dim]`
+    /// - returns `[b, out_dim]` (`3 * channels`)
     pub fn forward(&self, xs: Tensor<4>) -> Result<Tensor<2>> {
         let fmap = self.forward_map(xs)?;
         let [b_sz, c, _, _] = fmap.dims();
-        Ok(fmap.mean_dims(&[2, 3]).reshape([b_sz, c]))
+        let mean = fmap.clone().mean_dims(&[2, 3]).reshape([b_sz, c]);
+        let points = self.spatial_softmax.forward(fmap)?;
+        Ok(Tensor::cat(vec![mean, points], 1))
     }
 
     /// The last feature map, before pooling.

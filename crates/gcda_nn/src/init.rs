@@ -1,7 +1,11 @@
 //! Seeded parameter initialisation (ChaCha8), independent of burn's global RNG.
 //!
-//! Linear and conv layers use PyTorch's default (`U(-1/sqrt(fan_in), 1/sqrt(fan_in))` for weight
-//! and bias), so the PyTorch twins in `bench/torch/` start from the same distribution.
+//! Linear layers use PyTorch's default (`U(-1/sqrt(fan_in), 1/sqrt(fan_in))` for weight and bias).
+//! Convolutions use He et al.'s initialisation for ReLU networks (`N(0, 2/fan_in)`, bias 0), as the
+//! paper's residual conv modules (He et al.) are meant to be initialised: with PyTorch's default,
+//! each conv + ReLU shrinks the signal's second moment ~6x, and the pooled features of the 9-conv
+//! foveal module varied by ~2% across real foveae (logits by 1e-5), so the ATC learned only its class
+//! prior. The PyTorch twins in `bench/torch/` use the same initialisation.
 
 use burn::module::Param;
 use burn::nn::conv::Conv2d;
@@ -74,7 +78,8 @@ pub fn linear(rng: &mut ParamRng, d_in: usize, d_out: usize, device: &Device) ->
     }
 }
 
-/// A square-kernel 2-d convolution with symmetric zero padding, PyTorch-default initialisation.
+/// A square-kernel 2-d convolution with symmetric zero padding, He (Kaiming normal, fan-in)
+/// initialisation and zero bias.
 pub fn conv2d(
     rng: &mut ParamRng,
     c_in: usize,
@@ -84,10 +89,10 @@ pub fn conv2d(
     padding: usize,
     device: &Device,
 ) -> Conv2d {
-    let bound = 1.0 / ((c_in * kernel * kernel).max(1) as f32).sqrt();
+    let std = (2.0 / ((c_in * kernel * kernel).max(1) as f32)).sqrt();
     Conv2d {
-        weight: Param::from_tensor(rng.uniform_tensor([c_out, c_in, kernel, kernel], bound, device)),
-        bias: Some(Param::from_tensor(rng.uniform_tensor([c_out], bound, device))),
+        weight: Param::from_tensor(rng.normal_tensor([c_out, c_in, kernel, kernel], std, device)),
+        bias: Some(Param::from_tensor(Tensor::zeros([c_out], device))),
         stride: [stride, stride],
         kernel_size: [kernel, kernel],
         dilation: [1, 1],

@@ -10,14 +10,18 @@
 //!   [`classifier::AnnotationClassifier`]: the appendix's automatic annotator.
 //! - [`method::Method`]: the paper's method names mapped to the switches.
 //! - [`loss`]: the losses the trainer calls.
+//! - [`deploy`]: a training run's networks as the runtime's `SubtaskPolicy` / `PolicyProvider`.
+//! - [`bundle`]: the run-directory layout and the normalisation statistics shared with the runtime.
 //!
 //! Every network has a `Config` (serde, JSON beside the safetensors weights) with presets `paper()`
 //! and `sim()` and a test-size `tiny()`; `init(&device)` builds it deterministically from the
 //! config's seed. Networks take normalised tensors; the dataset statistics live in
 //! [`gcda_nn::norm::Normalizer`]s owned by the policy wrapper (written later, in gcda_runtime).
 
+pub mod bundle;
 pub mod classifier;
 pub mod common;
+pub mod deploy;
 pub mod error;
 pub mod gaze;
 pub mod global;

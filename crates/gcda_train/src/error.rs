@@ -32,6 +32,26 @@ pub enum TrainError {
         /// The backend's message.
         message: String,
     },
+    /// A loss became NaN or infinite.
+    #[error("network `{network}` diverged at epoch {epoch}, step {step}: loss {value}")]
+    Diverged {
+        /// The network.
+        network: String,
+        /// The epoch.
+        epoch: usize,
+        /// Optimiser steps taken.
+        step: u64,
+        /// The loss value.
+        value: f64,
+    },
+    /// Training was stopped before its end (`stop_after`).
+    #[error("training stopped after epoch {epoch} of network `{network}`; run again with --resume")]
+    Stopped {
+        /// The network.
+        network: String,
+        /// Last committed epoch.
+        epoch: usize,
+    },
     /// The configuration is inconsistent.
     #[error("config field `{field}`: {message}")]
     Config {

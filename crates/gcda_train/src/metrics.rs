@@ -13,7 +13,7 @@ use std::path::Path;
 pub struct MetricRow {
     /// Network the metric belongs to (`gaze`, `global`, `local`, `atc`, ...).
     pub network: String,
-    /// Epoch (0-based).
+    /// Epoch (1-based: the metrics after the first epoch are epoch 1).
     pub epoch: usize,
     /// Optimiser steps taken so far.
     pub step: u64,

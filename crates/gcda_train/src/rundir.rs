@@ -14,7 +14,6 @@
 use crate::error::{Result, TrainError, io};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The git commit this binary was built from (`-dirty` when the tree had changes).
@@ -119,29 +118,23 @@ impl RunDir {
     }
 }
 
-/// Writes `bytes` to `path` atomically: a temporary sibling is written and fsynced, renamed over
-/// `path`, and the directory is fsynced, so readers see the old file or the new one, never a torn one.
+/// Writes `bytes` to `path` atomically (creating its directory): temporary sibling, fsync, rename,
+/// directory fsync — readers see the old file or the new one, never a torn one. The one
+/// implementation is `gcda_nn::checkpoint::write_atomic`, shared with the checkpoints.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-    f.write_all(bytes).map_err(io(&tmp))?;
-    f.sync_all().map_err(io(&tmp))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io(path))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        // Directory fsync makes the rename durable; not every filesystem supports it.
-        let _ = d.sync_all();
-    }
-    Ok(())
+    gcda_nn::checkpoint::write_atomic(path, bytes).map_err(|e| match e {
+        gcda_nn::NnError::Io { path, source } => TrainError::Io { path, source },
+        other => TrainError::Invalid {
+            path: path.to_path_buf(),
+            field: "write".into(),
+            message: other.to_string(),
+        },
+    })
 }
 
 /// SHA-256 over every file of a dataset directory (sorted relative paths, sizes and contents),

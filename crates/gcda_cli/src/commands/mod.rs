@@ -1,9 +1,13 @@
 //! One module per subcommand; [`dispatch`] routes a parsed [`Command`] to it.
 
+pub mod bench;
 pub mod dataset;
 pub mod quickstart;
+pub mod run;
+pub mod serve;
 pub mod sim;
 pub mod tasks;
+pub mod train;
 
 use crate::cli::Command;
 use std::process::ExitCode;
@@ -15,5 +19,9 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Dataset(args) => dataset::run(&args),
         Command::Quickstart(args) => quickstart::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::Run(args) => run::run(&args),
+        Command::Serve(args) => serve::run(&args),
     }
 }

@@ -1,14 +1,19 @@
-//! `gcda quickstart`: the main job on the built-in simulator, as far as it is built.
+//! `gcda quickstart`: the main job on the built-in simulator, end to end.
 //!
-//! Today: collect a small PickCoin (G->L) dataset with the scripted expert, validate it, draw a
-//! contact sheet and a scene picture, replay a demonstration open-loop both ways (the drift the
-//! paper's trajectory-based global action avoids), and write `report.md`. Training every network
-//! (issue 5) and the closed-loop trials through the executor (issue 6) are not built yet; the
-//! report says so instead of pretending.
+//! Collect a PickCoin (G->L) dataset with the scripted expert, validate it, draw a contact sheet and
+//! a scene picture, replay a demonstration open-loop both ways (the drift the paper's
+//! trajectory-based global action avoids), train every network PickCoin needs at the `sim` preset
+//! (gaze, global, local, ATC), run closed-loop trials of Algorithm 1 with them, and write
+//! `report.md` with the score table. Every stage resumes: run it again after a kill.
 
+use crate::commands::run::{closed_loop_trials, score_table};
 use crate::commands::sim::{ReplayMode, collect, render_scene, replay};
 use anyhow::Context;
 use clap::Args;
+use gcda_policy::Method;
+use gcda_policy::deploy::TrainedProvider;
+use gcda_policy::method::Preset;
+use gcda_train::{Schedule, TrainOptions};
 use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -22,8 +27,14 @@ pub struct QuickstartArgs {
     #[arg(long, default_value = "runs/quickstart")]
     pub out: PathBuf,
     /// PickCoin demonstrations to collect.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 60)]
     pub episodes: usize,
+    /// Closed-loop trials (scenes unseen in training).
+    #[arg(long, default_value_t = 20)]
+    pub trials: usize,
+    /// Epochs of the action networks (gaze gets 3/5 of them, the ATC 1/3, at least 1).
+    #[arg(long, default_value_t = 10)]
+    pub epochs: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -38,7 +49,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&pictures).with_context(|| format!("creating {}", pictures.display()))?;
 
     println!(
-        "[1/4] collecting {} {subtask} demonstrations (sim preset) into {}",
+        "[1/6] collecting {} {subtask} demonstrations (sim preset) into {}",
         args.episodes,
         data.display()
     );
@@ -50,11 +61,11 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         c.mean_score()
     );
 
-    println!("[2/4] validating the dataset");
+    println!("[2/6] validating the dataset");
     let report = gcda_data::validate(&data)?;
     print!("      {report}");
 
-    println!("[3/4] pictures");
+    println!("[3/6] pictures");
     let mut files = render_scene(task, subtask, args.seed, preset, &pictures)?;
     let sheet = gcda_data::view(&data, 0, &gcda_data::ViewOptions::default())?;
     let sheet_file = pictures.join("episode_000000.png");
@@ -64,7 +75,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         println!("      {}", f.display());
     }
 
-    println!("[4/4] replaying episode 0 open loop: recorded states vs recorded actions");
+    println!("[4/6] replaying episode 0 open loop: recorded states vs recorded actions");
     let states = replay(&data, 0, ReplayMode::States)?;
     let deltas = replay(&data, 0, ReplayMode::Deltas)?;
     println!(
@@ -74,6 +85,61 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         deltas.goal_error_m * 1e3,
         deltas.score
     );
+
+    let models = args.out.join("models");
+    let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
+    schedule.action = args.epochs.max(1);
+    schedule.gaze = (args.epochs * 3 / 5).max(1);
+    schedule.classifier = (args.epochs / 3).max(1);
+    println!(
+        "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}) into {}",
+        schedule.gaze,
+        schedule.classifier,
+        schedule.action,
+        models.display()
+    );
+    let t_train = Instant::now();
+    let summary = gcda_train::train(&TrainOptions {
+        data: data.clone(),
+        next_data: None,
+        task,
+        subtask,
+        preset: Preset::Sim,
+        method: Method::GcDa,
+        out: models.clone(),
+        only: None,
+        resume: models.join("manifest.json").is_file(),
+        seed: args.seed,
+        schedule: Some(schedule),
+        progress: true,
+        stop_after: None,
+    })
+    .context("training")?;
+    let train_s = t_train.elapsed().as_secs_f64();
+    for n in &summary.networks {
+        let m: Vec<String> = n
+            .state
+            .best_val
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.3}"))
+            .collect();
+        println!("      {:<7} {}", n.name, m.join(", "));
+    }
+
+    println!(
+        "[6/6] {} closed-loop trials of Algorithm 1 on unseen scenes",
+        args.trials
+    );
+    let mut provider = TrainedProvider::load(std::slice::from_ref(&models), &gcda_nn::cpu_device())
+        .context("loading the trained models")?;
+    let t_trials = Instant::now();
+    let trial_seed = args.seed.wrapping_add(1_000_003);
+    let trials = closed_loop_trials(task, &mut provider, preset, trial_seed, args.trials, true)?;
+    let trials_s = t_trials.elapsed().as_secs_f64();
+    let table = score_table(task, &trials);
+    print!("{table}");
+    let json = serde_json::to_vec_pretty(&trials)?;
+    std::fs::write(args.out.join("trials.json"), json).context("writing trials.json")?;
 
     let mut md = String::new();
     let _ = writeln!(md, "# gcda quickstart\n");
@@ -108,12 +174,29 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     );
     let _ = writeln!(
         md,
-        "| training (gaze, global, local, ATC) | not built yet (issue 5) |"
+        "| training (gaze, ATC, global, local) | {train_s:.0} s, see below |"
     );
     let _ = writeln!(
         md,
-        "| closed-loop trials through the executor | not built yet (issue 6) |\n"
+        "| closed-loop trials | {} trials in {trials_s:.0} s, seeds from {trial_seed} (not in the training data) |\n",
+        trials.len()
     );
+    let _ = writeln!(
+        md,
+        "## Closed-loop score (the simulator's scorer, appendix criteria)\n\n{table}"
+    );
+    let _ = writeln!(md, "## Training (validation split, best epoch)\n");
+    let _ = writeln!(md, "| network | epochs | validation metrics |\n|---|---|---|");
+    for n in &summary.networks {
+        let m: Vec<String> = n
+            .state
+            .best_val
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.3}"))
+            .collect();
+        let _ = writeln!(md, "| {} | {} | {} |", n.name, n.state.epochs_done, m.join(", "));
+    }
+    let _ = writeln!(md, "\nCurves: `models/curves/`. Run: `models/summary.md`.\n");
     for f in &files {
         let name = f
             .file_name()
@@ -128,9 +211,6 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         args.out.display(),
         report_file.display(),
         t0.elapsed().as_secs_f64()
-    );
-    println!(
-        "not built yet: training every network (issue 5), closed-loop trials through the executor (issue 6)"
     );
     Ok(ExitCode::SUCCESS)
 }

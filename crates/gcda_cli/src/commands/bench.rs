@@ -1,0 +1,256 @@
+//! `gcda bench train`: training throughput of the local- and global-action networks, burn beside
+//! the PyTorch twin, in one invocation (so both run on the same machine in the same state).
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use gcda_policy::method::Preset;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use super::train::NetPresetArg;
+
+/// Arguments of `gcda bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[command(subcommand)]
+    pub command: BenchCommand,
+}
+
+/// `gcda bench` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// One RAdam training step at batch 16 (forward, backward, update) of the GC-DA local- and
+    /// global-action networks, and the same step of the PyTorch twin; prints samples/s and the ratio.
+    Train {
+        /// Network preset.
+        #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
+        preset: NetPresetArg,
+        /// Measured steps per network (median reported).
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        /// Python with torch installed (the twin is skipped, with a message, if it cannot run).
+        #[arg(long, default_value = "python3")]
+        python: String,
+        /// The PyTorch twin script.
+        #[arg(long, default_value = "bench/torch/twin.py")]
+        twin: PathBuf,
+        /// Also write the table to this markdown file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Latency of one full control step of Algorithm 1 (views + gaze + fovea crop + ATC + action
+    /// network, a planning tick) on a simulator observation, in process and through the gRPC server
+    /// on loopback, at the `sim` and `paper` presets; median and p99.
+    Control {
+        /// Measured steps per preset and path.
+        #[arg(long, default_value_t = 50)]
+        steps: usize,
+        /// Also write the table to this markdown file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+/// Runs `gcda bench`.
+pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    match &args.command {
+        BenchCommand::Train {
+            preset,
+            steps,
+            python,
+            twin,
+            out,
+        } => train(*preset, *steps, python, twin, out.as_ref()),
+        BenchCommand::Control { steps, out } => control(*steps, out.as_ref()),
+    }
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() as f64 - 1.0) * q).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
+fn control(steps: usize, out: Option<&PathBuf>) -> anyhow::Result<ExitCode> {
+    use gcda_policy::Method;
+    use gcda_policy::deploy::{TrainedPolicy, TrainedProvider};
+    use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider, PushConfig, TaskController};
+    use gcda_types::{Robot, SubtaskId, TaskId, VisionPreset};
+    use std::time::Instant;
+
+    let subtask = SubtaskId::PickCoin;
+    let mut md = String::from(
+        "Full control step (views + gaze + fovea crop + ATC + action network; a planning tick of PickCoin, GC-DA), batch 1, untrained weights.\n\n| preset | path | median (ms) | p99 (ms) | steps |\n|---|---|---|---|---|\n",
+    );
+    for (preset, vision, name) in [
+        (Preset::Sim, VisionPreset::SIM, "sim"),
+        (Preset::Paper, VisionPreset::PAPER, "paper"),
+    ] {
+        let n = if preset == Preset::Paper {
+            steps.div_ceil(2).max(5)
+        } else {
+            steps
+        };
+        let cfg = gcda_sim::CollectConfig::new(vision);
+        let mut robot = gcda_sim::SimRobot::new(gcda_sim::start_world(TaskId::PickCoin, subtask, 7, &cfg)?);
+        let obs = robot.observe()?;
+        let device = gcda_nn::cpu_device();
+        let make = move || -> Result<TrainedProvider, PolicyError> {
+            TrainedPolicy::fresh(subtask, Method::GcDa, preset, &gcda_nn::cpu_device())
+                .map(|p| TrainedProvider::from_policies(vec![p]))
+                .map_err(|e| PolicyError::new("provider", e.to_string()))
+        };
+        let _ = &device;
+        let mut provider = make()?;
+        let config = ControllerConfig::for_preset(vision);
+        let mut ctl = TaskController::with_subtasks(vec![subtask], config, PushConfig::default());
+        eprintln!("{name}: {n} in-process steps ...");
+        let mut times = vec![];
+        for i in 0..n + 2 {
+            ctl.jump_to(subtask);
+            let t0 = Instant::now();
+            let _ = ctl.decide(&obs, &mut provider);
+            if i >= 2 {
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        let (med, p99) = (percentile(&mut times, 0.5), percentile(&mut times, 0.99));
+        md.push_str(&format!("| {name} | in process | {med:.1} | {p99:.1} | {n} |\n"));
+
+        eprintln!("{name}: {n} steps through gRPC on loopback ...");
+        let rt = tokio::runtime::Runtime::new()?;
+        let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
+        let addr = listener.local_addr()?;
+        let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
+            make().map(|p| Box::new(p) as Box<dyn PolicyProvider + Send>)
+        };
+        rt.spawn(gcda_server::serve_with_listener(
+            listener,
+            gcda_server::ServerConfig::new("pick-coin", vec![subtask], config),
+            factory,
+            std::future::pending(),
+        ));
+        let mut msg = gcda_server::convert::encode_observation(&obs);
+        msg.subtask_override = subtask.name().into();
+        let times = rt.block_on(async move {
+            use gcda_server::proto::policy_client::PolicyClient;
+            let mut client = PolicyClient::connect(format!("http://{addr}"))
+                .await?
+                .max_decoding_message_size(8 << 20)
+                .max_encoding_message_size(8 << 20);
+            let (tx, rx) = tokio::sync::mpsc::channel(1);
+            let mut stream = client.control(tokio_stream_wrapper(rx)).await?.into_inner();
+            let mut times = vec![];
+            for i in 0..n + 2 {
+                let t0 = Instant::now();
+                tx.send(msg.clone()).await?;
+                stream
+                    .message()
+                    .await?
+                    .ok_or_else(|| anyhow::anyhow!("stream ended"))?;
+                if i >= 2 {
+                    times.push(t0.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            anyhow::Ok(times)
+        })?;
+        let mut times = times;
+        let (med, p99) = (percentile(&mut times, 0.5), percentile(&mut times, 0.99));
+        md.push_str(&format!(
+            "| {name} | gRPC loopback | {med:.1} | {p99:.1} | {n} |\n"
+        ));
+    }
+    println!("{md}");
+    if let Some(path) = out {
+        std::fs::write(path, &md).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn tokio_stream_wrapper<T: Send + 'static>(
+    rx: tokio::sync::mpsc::Receiver<T>,
+) -> tokio_stream::wrappers::ReceiverStream<T> {
+    tokio_stream::wrappers::ReceiverStream::new(rx)
+}
+
+fn train(
+    preset: NetPresetArg,
+    steps: usize,
+    python: &str,
+    twin: &PathBuf,
+    out: Option<&PathBuf>,
+) -> anyhow::Result<ExitCode> {
+    let p = match preset {
+        NetPresetArg::Sim => Preset::Sim,
+        NetPresetArg::Paper => Preset::Paper,
+        NetPresetArg::Tiny => anyhow::bail!("the twin has no tiny preset: use sim or paper"),
+    };
+    let name = if p == Preset::Sim { "sim" } else { "paper" };
+    eprintln!("burn: {steps} training steps per network at the {name} preset ...");
+    let ours = gcda_train::bench::train_step_timings(p, steps).context("timing the burn networks")?;
+    eprintln!("PyTorch twin: {python} {} ...", twin.display());
+    let torch = std::process::Command::new(python)
+        .arg(twin)
+        .args([
+            "--preset",
+            name,
+            "--train-only",
+            "--json",
+            "--steps",
+            &steps.to_string(),
+        ])
+        .output();
+    let mut theirs: Vec<serde_json::Value> = vec![];
+    let mut note = String::new();
+    match torch {
+        Ok(o) if o.status.success() => {
+            for line in String::from_utf8_lossy(&o.stdout).lines() {
+                if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
+                    theirs.push(v);
+                }
+            }
+        }
+        Ok(o) => {
+            note = format!(
+                "PyTorch twin not run ({}): {}",
+                o.status,
+                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+            )
+        }
+        Err(e) => note = format!("PyTorch twin not run: {python}: {e}"),
+    }
+    let threads = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let mut md = format!(
+        "Training step, batch 16, {name} preset, {threads} CPU threads (burn flex; PyTorch 2 threads).\n\n| network | burn step (ms) | forward+loss | backward | RAdam | burn samples/s | PyTorch step (ms) | PyTorch samples/s | burn / PyTorch time |\n|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for r in &ours {
+        let t = theirs
+            .iter()
+            .find(|v| v["network"] == r.network.as_str())
+            .and_then(|v| v["train_b16_ms"].as_f64());
+        let (tm, ts, ratio) = match t {
+            Some(t) => (
+                format!("{t:.1}"),
+                format!("{:.1}", 16e3 / t),
+                format!("{:.2}", r.step_ms / t),
+            ),
+            None => ("-".into(), "-".into(), "-".into()),
+        };
+        md.push_str(&format!(
+            "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {tm} | {ts} | {ratio} |\n",
+            r.network, r.step_ms, r.forward_ms, r.backward_ms, r.optim_ms, r.samples_per_s
+        ));
+    }
+    if let Some(v) = theirs.first() {
+        md.push_str(&format!("\nPyTorch {}.\n", v["torch"].as_str().unwrap_or("?")));
+    }
+    if !note.is_empty() {
+        md.push_str(&format!("\n{note}\n"));
+    }
+    println!("{md}");
+    if let Some(path) = out {
+        std::fs::write(path, &md).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,234 @@
+//! `gcda run --sim`: Algorithm 1 with trained networks on the built-in simulator, scored by the
+//! simulator's scorer (the paper's appendix criteria), one line per trial and a score table.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use gcda_policy::deploy::TrainedProvider;
+use gcda_runtime::{ControllerConfig, PushConfig, Status, TaskController, run_task};
+use gcda_sim::{CollectConfig, SimRobot};
+use gcda_types::{
+    Clock, Command, ManualClock, Observation, Robot, RobotError, SubtaskId, TaskId, VisionPreset,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::rc::Rc;
+
+use super::sim::PresetArg;
+
+/// Arguments of `gcda run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Task (`banana`, `pick-coin`, `move-bowl`).
+    #[arg(long)]
+    pub task: TaskId,
+    /// Run directories of `gcda train`, one per subtask (repeat the flag for several subtasks).
+    #[arg(long, required = true)]
+    pub models: Vec<PathBuf>,
+    /// Run on the built-in simulator (the only robot this build drives from the CLI; a real robot
+    /// connects through `gcda serve`).
+    #[arg(long)]
+    pub sim: bool,
+    /// Seed of the first trial's scene (trial i uses a seed derived from it).
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    /// Number of trials.
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    /// Camera preset of the simulator.
+    #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
+    pub preset: PresetArg,
+    /// Write the trial results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// One subtask of one trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct SubtaskScore {
+    /// The subtask.
+    pub subtask: SubtaskId,
+    /// The simulator's score (0 / 0.5 / 1).
+    pub score: f32,
+    /// How the controller ended it.
+    pub status: Status,
+    /// Ticks at 5 Hz.
+    pub ticks: usize,
+}
+
+/// One closed-loop trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    /// Scene seed.
+    pub seed: u64,
+    /// Each subtask that ran.
+    pub subtasks: Vec<SubtaskScore>,
+    /// A robot fault that stopped the trial.
+    pub fault: Option<String>,
+    /// Safety events over the trial.
+    pub safety_events: usize,
+}
+
+/// The simulator shared between the control loop and the scorer.
+struct Shared(Rc<RefCell<SimRobot>>);
+
+impl Robot for Shared {
+    fn observe(&mut self) -> Result<Observation, RobotError> {
+        self.0.borrow_mut().observe()
+    }
+    fn command(&mut self, command: &Command) -> Result<(), RobotError> {
+        self.0.borrow_mut().command(command)
+    }
+}
+
+/// Runs `trials` closed-loop trials of the subtasks `provider` holds, in `task`'s order.
+pub fn closed_loop_trials(
+    task: TaskId,
+    provider: &mut TrainedProvider,
+    preset: VisionPreset,
+    seed: u64,
+    trials: usize,
+    progress: bool,
+) -> anyhow::Result<Vec<Trial>> {
+    let have = provider.subtasks();
+    let subtasks: Vec<SubtaskId> = task
+        .spec()
+        .subtasks
+        .iter()
+        .copied()
+        .filter(|s| have.contains(s))
+        .collect();
+    let Some(&first) = subtasks.first() else {
+        bail!("none of the runs is a subtask of task `{}`", task.name());
+    };
+    let bar = if progress {
+        ProgressBar::new(trials as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} trials, {elapsed} elapsed, eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(format!("run {}", task.name()));
+    let cfg = CollectConfig::new(preset);
+    let mut out = Vec::with_capacity(trials);
+    let mut successes = 0;
+    for i in 0..trials {
+        let s = gcda_sim::collect::episode_seed(seed, i);
+        let world = gcda_sim::start_world(task, first, s, &cfg)
+            .with_context(|| format!("setting up trial {i} (seed {s})"))?;
+        let sim = Rc::new(RefCell::new(SimRobot::new(world)));
+        let mut robot = Shared(Rc::clone(&sim));
+        let mut controller = TaskController::with_subtasks(
+            subtasks.clone(),
+            ControllerConfig::for_preset(preset),
+            PushConfig::default(),
+        );
+        let mut clock = ManualClock::default();
+        let _ = clock.now();
+        let mut scores = vec![];
+        let run = run_task(&mut robot, &mut clock, &mut controller, provider, &mut |r| {
+            scores.push(SubtaskScore {
+                subtask: r.subtask,
+                score: gcda_sim::score(r.subtask, &sim.borrow().world),
+                status: r.status.clone(),
+                ticks: r.ticks,
+            });
+        });
+        let safety_events = run
+            .ticks
+            .iter()
+            .map(|t| t.loop_events.len() + t.report.as_ref().map_or(0, |r| r.safety_events.len()))
+            .sum();
+        if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == subtasks.len() {
+            successes += 1;
+        }
+        bar.inc(1);
+        bar.set_message(format!("{successes}/{} succeeded", i + 1));
+        out.push(Trial {
+            seed: s,
+            subtasks: scores,
+            fault: run.robot_fault,
+            safety_events,
+        });
+    }
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// A markdown table of the trials: per subtask the mean score and success rate.
+pub fn score_table(task: TaskId, trials: &[Trial]) -> String {
+    let mut md =
+        String::from("| subtask | trials | mean score | success (score > 0.5) |\n|---|---|---|---|\n");
+    for sub in task.spec().subtasks {
+        let s: Vec<f32> = trials
+            .iter()
+            .filter_map(|t| t.subtasks.iter().find(|x| x.subtask == *sub).map(|x| x.score))
+            .collect();
+        if s.is_empty() {
+            continue;
+        }
+        let mean = s.iter().sum::<f32>() / s.len() as f32;
+        let ok = s.iter().filter(|&&v| v > 0.5).count();
+        md.push_str(&format!(
+            "| {} | {} | {mean:.3} | {ok}/{} ({:.0}%) |\n",
+            sub.name(),
+            s.len(),
+            s.len(),
+            100.0 * ok as f32 / s.len() as f32
+        ));
+    }
+    md
+}
+
+/// Runs `gcda run`.
+pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    if !args.sim {
+        bail!("`gcda run` drives the built-in simulator (--sim); a real robot connects to `gcda serve`");
+    }
+    let device = gcda_nn::cpu_device();
+    let mut provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
+    let trials = closed_loop_trials(
+        args.task,
+        &mut provider,
+        args.preset.preset(),
+        args.seed,
+        args.trials,
+        true,
+    )?;
+    for t in &trials {
+        let parts: Vec<String> = t
+            .subtasks
+            .iter()
+            .map(|s| {
+                format!(
+                    "{} {:.1} ({} ticks, {:?})",
+                    s.subtask.name(),
+                    s.score,
+                    s.ticks,
+                    s.status
+                )
+            })
+            .collect();
+        println!(
+            "seed {}: {}{}",
+            t.seed,
+            parts.join(", "),
+            t.fault
+                .as_ref()
+                .map(|f| format!(" — fault: {f}"))
+                .unwrap_or_default()
+        );
+    }
+    println!("\n{}", score_table(args.task, &trials));
+    if let Some(path) = &args.json {
+        let json = serde_json::to_vec_pretty(&trials)?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,79 @@
+//! `gcda serve`: the trained networks behind the gRPC policy server (`proto/gcda/v1/policy.proto`).
+//! A robot client streams observations and receives Algorithm 1's safe commands.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use gcda_policy::deploy::TrainedProvider;
+use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider};
+use gcda_server::{ServerConfig, serve};
+use gcda_types::TaskId;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use super::sim::PresetArg;
+
+/// Arguments of `gcda serve`.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Task the streams run.
+    #[arg(long)]
+    pub task: TaskId,
+    /// Run directories of `gcda train`, one per subtask (repeat the flag).
+    #[arg(long, required = true)]
+    pub models: Vec<PathBuf>,
+    /// Address to listen on. Anything but loopback needs --token.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: SocketAddr,
+    /// Shared token clients must send as `authorization: Bearer <token>`.
+    #[arg(long, env = "GCDA_TOKEN")]
+    pub token: Option<String>,
+    /// Camera preset of the robot's images.
+    #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
+    pub preset: PresetArg,
+}
+
+/// Runs `gcda serve` until killed.
+pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
+    let device = gcda_nn::cpu_device();
+    // Load once up front so a bad run directory fails here, not on the first stream.
+    let provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
+    let have = provider.subtasks();
+    let subtasks: Vec<_> = args
+        .task
+        .spec()
+        .subtasks
+        .iter()
+        .copied()
+        .filter(|s| have.contains(s))
+        .collect();
+    if subtasks.is_empty() {
+        bail!("none of the runs is a subtask of task `{}`", args.task.name());
+    }
+    let mut config = ServerConfig::new(
+        args.task.name(),
+        subtasks.clone(),
+        ControllerConfig::for_preset(args.preset.preset()),
+    );
+    config.token = args.token.clone();
+    let models = args.models.clone();
+    let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
+        TrainedProvider::load(&models, &gcda_nn::cpu_device())
+            .map(|p| Box::new(p) as Box<dyn PolicyProvider + Send>)
+            .map_err(|e| PolicyError::new("provider", e.to_string()))
+    };
+    eprintln!(
+        "serving {} ({}) on {}{}",
+        args.task.name(),
+        subtasks.iter().map(|s| s.name()).collect::<Vec<_>>().join(" -> "),
+        args.listen,
+        if args.token.is_some() {
+            " (token required)"
+        } else {
+            ""
+        }
+    );
+    let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    rt.block_on(serve(args.listen, config, factory, std::future::pending()))?;
+    Ok(ExitCode::SUCCESS)
+}

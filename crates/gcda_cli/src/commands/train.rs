@@ -1,0 +1,119 @@
+//! `gcda train`: every network Table I gives one subtask, the paper's recipe, one run directory.
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use gcda_policy::Method;
+use gcda_policy::method::Preset;
+use gcda_train::{NetworkKind, Schedule, TrainOptions};
+use gcda_types::{SubtaskId, TaskId};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// A network-size preset name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NetPresetArg {
+    /// CPU-friendly networks for the `sim` camera preset (fovea 128x72) and a short schedule.
+    Sim,
+    /// The paper's networks (fovea 320x180) and its 300/500 epochs.
+    Paper,
+    /// Test-size networks (any image size), 2 epochs: checks a pipeline in seconds.
+    Tiny,
+}
+
+impl NetPresetArg {
+    fn preset(self) -> Preset {
+        match self {
+            NetPresetArg::Sim => Preset::Sim,
+            NetPresetArg::Paper => Preset::Paper,
+            NetPresetArg::Tiny => Preset::Tiny,
+        }
+    }
+}
+
+/// Arguments of `gcda train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset of the subtask (LeRobot v3.0 with the gcda columns, e.g. from `gcda sim collect`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Task (`banana`, `pick-coin`, `move-bowl`).
+    #[arg(long)]
+    pub task: TaskId,
+    /// Subtask (kebab-case, e.g. `grasp-neck`).
+    #[arg(long)]
+    pub subtask: SubtaskId,
+    /// Network preset.
+    #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
+    pub preset: NetPresetArg,
+    /// Method of the paper's ablation table (`gc-da`, `nogc-global`, `nogc-local`, `nogc-both`,
+    /// `reactive`, `reactive-nogc`, `traj`, `dual-resolution`).
+    #[arg(long, default_value = "gc-da")]
+    pub method: Method,
+    /// Run directory (refused if it already holds a run, unless --resume).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Train only these networks (comma-separated: gaze,global,local,atc,nsc,case).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Option<Vec<NetworkKind>>,
+    /// Continue an interrupted run in --out (same dataset, config and seed).
+    #[arg(long)]
+    pub resume: bool,
+    /// The next subtask's dataset, for the next-step classifier (ReachRight/ReachLeft).
+    #[arg(long)]
+    pub next_data: Option<PathBuf>,
+    /// Run seed (split, batch order, augmentation).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Epochs of every network, overriding the preset's schedule.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Multiplies the preset's learning rates (paper: 1e-5 action networks and classifiers, 1e-4
+    /// gaze; sim: 1e-3 and 1e-4).
+    #[arg(long, default_value_t = 1.0)]
+    pub lr_scale: f64,
+    /// Stop after this many epochs in this invocation (to test --resume).
+    #[arg(long, hide = true)]
+    pub stop_after: Option<usize>,
+}
+
+/// Runs `gcda train`.
+pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    let preset = args.preset.preset();
+    let mut schedule = Schedule::for_preset(preset, args.subtask);
+    if let Some(e) = args.epochs {
+        schedule = schedule.with_epochs(e);
+    }
+    schedule.gaze_lr *= args.lr_scale;
+    schedule.action_lr *= args.lr_scale;
+    schedule.classifier_lr *= args.lr_scale;
+    let opts = TrainOptions {
+        data: args.data.clone(),
+        next_data: args.next_data.clone(),
+        task: args.task,
+        subtask: args.subtask,
+        preset,
+        method: args.method,
+        out: args.out.clone(),
+        only: args.only.clone(),
+        resume: args.resume,
+        seed: args.seed,
+        schedule: Some(schedule),
+        progress: true,
+        stop_after: args.stop_after,
+    };
+    let started = std::time::Instant::now();
+    let summary =
+        gcda_train::train(&opts).with_context(|| format!("training into {}", args.out.display()))?;
+    println!("{}", summary.to_markdown());
+    println!(
+        "run directory: {} ({:.0} s){}",
+        args.out.display(),
+        started.elapsed().as_secs_f64(),
+        if summary.complete {
+            ""
+        } else {
+            " — stopped early; continue with --resume"
+        }
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,148 @@
+//! End to end: tiny networks trained in the test on a tiny simulator PickCoin dataset run a full
+//! PickCoin episode through the executor in process and through the gRPC server, with identical
+//! commands both ways.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
+use gcda_policy::Method;
+use gcda_policy::deploy::TrainedProvider;
+use gcda_policy::method::Preset;
+use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider, PushConfig, TaskController, run_task};
+use gcda_server::{ServerConfig, run_remote, serve_with_listener};
+use gcda_sim::{CollectConfig, SimRobot};
+use gcda_train::{Schedule, TrainOptions};
+use gcda_types::{Command, ManualClock, SubtaskId, TaskId, VisionPreset};
+use std::path::{Path, PathBuf};
+
+fn collect(dir: &Path) -> PathBuf {
+    let path = dir.join("pick-coin");
+    let preset = VisionPreset::SIM;
+    let mut writer = DatasetWriter::create_or_append(
+        &path,
+        DatasetConfig::from_preset(preset, ImageKind::Global, true),
+        WriterOptions::default(),
+    )
+    .unwrap();
+    let cfg = CollectConfig::new(preset);
+    gcda_sim::collect_episodes_range(&cfg, TaskId::PickCoin, SubtaskId::PickCoin, 0..6, 11, |ep| {
+        writer.append_episode(&ep).map(|_| ())
+    })
+    .unwrap();
+    writer.finish().unwrap();
+    path
+}
+
+fn robot(seed: u64) -> SimRobot {
+    let cfg = CollectConfig::new(VisionPreset::SIM);
+    SimRobot::new(gcda_sim::start_world(TaskId::PickCoin, SubtaskId::PickCoin, seed, &cfg).unwrap())
+}
+
+#[test]
+fn trained_models_run_the_same_in_process_and_through_grpc() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = collect(tmp.path());
+    let run = tmp.path().join("run");
+    let summary = gcda_train::train(&TrainOptions {
+        data,
+        next_data: None,
+        task: TaskId::PickCoin,
+        subtask: SubtaskId::PickCoin,
+        preset: Preset::Tiny,
+        method: Method::GcDa,
+        out: run.clone(),
+        only: None,
+        resume: false,
+        seed: 1,
+        schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::PickCoin).with_epochs(1)),
+        progress: false,
+        stop_after: None,
+    })
+    .unwrap();
+    let names: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();
+    assert_eq!(names, ["gaze", "atc", "global", "local"]);
+
+    // Tiny networks see 128x72 images; the controller crops the sim preset's views for them.
+    let device = gcda_nn::cpu_device();
+    let mut provider = TrainedProvider::load(std::slice::from_ref(&run), &device).unwrap();
+    let subtasks = vec![SubtaskId::PickCoin];
+    let config = ControllerConfig::for_preset(VisionPreset::SIM);
+    let mut ctl = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
+    let mut sim = robot(42);
+    let local = run_task(
+        &mut sim,
+        &mut ManualClock::default(),
+        &mut ctl,
+        &mut provider,
+        &mut |_| {},
+    );
+    assert_eq!(local.robot_fault, None);
+    assert_eq!(
+        local.results.len(),
+        1,
+        "the episode must end: {:?}",
+        local.results
+    );
+    let local_cmds: Vec<Command> = local.ticks.iter().map(|t| t.command.clone()).collect();
+    assert!(local_cmds.len() > 1);
+    assert!(
+        local_cmds.iter().any(|c| !matches!(c, Command::Hold)),
+        "the trained networks moved the robot at least once"
+    );
+
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
+    let addr = listener.local_addr().unwrap();
+    let runs = vec![run.clone()];
+    let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
+        TrainedProvider::load(&runs, &gcda_nn::cpu_device())
+            .map(|p| Box::new(p) as Box<dyn PolicyProvider + Send>)
+            .map_err(|e| PolicyError::new("provider", e.to_string()))
+    };
+    rt.spawn(serve_with_listener(
+        listener,
+        ServerConfig::new("pick-coin", subtasks, config),
+        factory,
+        std::future::pending(),
+    ));
+    let mut sim2 = robot(42);
+    let remote = run_remote(
+        &format!("http://{addr}"),
+        None,
+        &mut sim2,
+        &mut ManualClock::default(),
+        1000,
+    );
+    assert_eq!(remote.error, None);
+    // burn's CPU kernels are not bitwise reproducible from call to call (the same input can differ
+    // in the last bits, see the crate README), so "identical" is: the same command kinds, and every
+    // number within 1e-6 (m, rad) — far below the 0.1 mm the arms can resolve.
+    assert_eq!(remote.commands.len(), local_cmds.len());
+    let mut worst = 0f32;
+    for (a, b) in remote.commands.iter().zip(&local_cmds) {
+        let (va, vb) = (command_values(a), command_values(b));
+        assert_eq!(va.len(), vb.len(), "{a:?} vs {b:?}");
+        for (x, y) in va.iter().zip(&vb) {
+            worst = worst.max((x - y).abs());
+        }
+    }
+    assert!(worst < 1e-6, "largest difference {worst}");
+    let (sa, sb) = (sim2.world.state().encode(), sim.world.state().encode());
+    for (x, y) in sa.iter().zip(&sb) {
+        assert!((x - y).abs() < 1e-5, "{sa:?} vs {sb:?}");
+    }
+}
+
+fn command_values(c: &Command) -> Vec<f32> {
+    match c {
+        Command::Hold => vec![],
+        Command::PoseTarget(s) => s.encode().to_vec(),
+        Command::Delta(a) => a.encode().to_vec(),
+    }
+}
+
+#[test]
+fn a_run_without_policy_json_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = TrainedProvider::load(&[tmp.path().to_path_buf()], &gcda_nn::cpu_device()).unwrap_err();
+    assert!(e.to_string().contains("policy.json"), "{e}");
+}

@@ -1,0 +1,549 @@
+//! A training run's networks as the runtime's [`SubtaskPolicy`]: images and vectors in, domain
+//! types out, with the run's normalisation applied both ways.
+//!
+//! [`TrainedPolicy::load`] reads `policy.json`, `normalizers.json` and every network's best
+//! checkpoint (see [`crate::bundle`]); each failure names the file and what was expected.
+//! [`TrainedProvider`] serves several subtasks' runs to the task sequencer.
+
+use crate::bundle::{
+    Architecture, ImageInput, NORMALIZERS_FILE, Normalizers, POLICY_FILE, PolicyManifest, Role, best_weights,
+};
+use crate::classifier::{ConvClassifier, ConvClassifierConfig};
+use crate::gaze::{GazePredictor, GazePredictorConfig};
+use crate::global::{GlobalActionConfig, GlobalActionNet};
+use crate::local::{LocalActionConfig, LocalActionNet};
+use burn::tensor::{Device, Tensor, TensorData};
+use gcda_nn::check::to_vec;
+use gcda_nn::checkpoint::{load_config, load_weights};
+use gcda_nn::norm::{Normalizer, stereo_to_tensor};
+use gcda_runtime::{PolicyError, PolicyInput, PolicyOutput, PolicyProvider, SubtaskPolicy};
+use gcda_types::{
+    Action, ActionType, ArmAction, ArmPose, ArmState, Bimanual, BimanualState, Gaze, HardToReachCase,
+    StereoImage, SubtaskId,
+};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Why a run could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct LoadError {
+    /// The file.
+    pub path: PathBuf,
+    /// What was wrong.
+    pub message: String,
+}
+
+fn load_err(path: &Path, message: impl Into<String>) -> LoadError {
+    LoadError {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, LoadError> {
+    let bytes = std::fs::read(path).map_err(|e| load_err(path, format!("cannot read: {e}")))?;
+    serde_json::from_slice(&bytes).map_err(|e| load_err(path, format!("invalid JSON: {e}")))
+}
+
+enum Net {
+    Gaze(Box<GazePredictor>),
+    Global(Box<GlobalActionNet>, ImageInput),
+    Local(Box<LocalActionNet>),
+    Classifier(Box<ConvClassifier>),
+}
+
+fn load_net(
+    run: &Path,
+    name: &str,
+    arch: Architecture,
+    image: ImageInput,
+    device: &Device,
+) -> Result<Net, LoadError> {
+    let weights = best_weights(run, name);
+    if !weights.is_file() {
+        return Err(load_err(
+            &weights,
+            format!("network `{name}` has no best checkpoint: its training has not finished an epoch"),
+        ));
+    }
+    let wrap = |e: gcda_nn::NnError| load_err(&weights, e.to_string());
+    let init = |e: crate::PolicyError| load_err(&weights, e.to_string());
+    Ok(match arch {
+        Architecture::Gaze => {
+            let cfg: GazePredictorConfig = load_config(&weights).map_err(wrap)?;
+            Net::Gaze(Box::new(
+                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+            ))
+        }
+        Architecture::Global => {
+            let cfg: GlobalActionConfig = load_config(&weights).map_err(wrap)?;
+            Net::Global(
+                Box::new(load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?),
+                image,
+            )
+        }
+        Architecture::Local => {
+            let cfg: LocalActionConfig = load_config(&weights).map_err(wrap)?;
+            Net::Local(Box::new(
+                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+            ))
+        }
+        Architecture::Classifier => {
+            let cfg: ConvClassifierConfig = load_config(&weights).map_err(wrap)?;
+            Net::Classifier(Box::new(
+                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+            ))
+        }
+    })
+}
+
+/// The trained networks of one subtask.
+pub struct TrainedPolicy {
+    manifest: PolicyManifest,
+    norms: Normalizers,
+    device: Device,
+    gaze: Option<GazePredictor>,
+    global: Option<(GlobalActionNet, ImageInput)>,
+    local: BTreeMap<usize, Net>,
+    atc: Option<ConvClassifier>,
+    nsc: Option<ConvClassifier>,
+    case: Option<ConvClassifier>,
+}
+
+impl std::fmt::Debug for TrainedPolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TrainedPolicy")
+            .field("manifest", &self.manifest)
+            .finish_non_exhaustive()
+    }
+}
+
+fn image_tensor(img: &StereoImage, device: &Device) -> Result<Tensor<4>, String> {
+    let (w, h) = (img.left.width as usize, img.left.height as usize);
+    if (img.right.width as usize, img.right.height as usize) != (w, h) {
+        return Err("left and right images differ in size".into());
+    }
+    stereo_to_tensor(&img.left.data, &img.right.data, w, h, device).map_err(|e| e.to_string())
+}
+
+fn row(norm: &Normalizer, xs: &[f32], device: &Device) -> Result<Tensor<2>, String> {
+    let v = norm.normalize_row(xs).map_err(|e| e.to_string())?;
+    let n = v.len();
+    Ok(Tensor::from_data(TensorData::new(v, [1, n]), device))
+}
+
+fn host(what: &str, t: Tensor<2>) -> Result<Vec<f32>, String> {
+    to_vec(what, t).map_err(|e| e.to_string())
+}
+
+fn argmax(xs: &[f32]) -> usize {
+    xs.iter()
+        .enumerate()
+        .fold(
+            (0, f32::NEG_INFINITY),
+            |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc },
+        )
+        .0
+}
+
+/// Decodes a (denormalised) 20-d state. A non-finite output becomes a state holding NaN, not an
+/// error, so that the runtime's safety filter sees it, holds and reports it.
+fn state_of(xs: &[f32]) -> BimanualState {
+    BimanualState::decode(xs).unwrap_or_else(|_| {
+        let arm = ArmState {
+            pose: ArmPose {
+                position_m: [f32::NAN; 3],
+                euler_rad: [0.0; 3],
+            },
+            gripper: f32::NAN,
+        };
+        Bimanual::new(arm, arm)
+    })
+}
+
+/// Decodes a (denormalised) 14-d action; non-finite values become a NaN action (see [`state_of`]).
+fn action_of(xs: &[f32]) -> Action {
+    Action::decode(xs).unwrap_or_else(|_| {
+        let arm = ArmAction {
+            delta_position_m: [f32::NAN; 3],
+            delta_euler_rad: [0.0; 3],
+            delta_gripper: f32::NAN,
+        };
+        Bimanual::new(arm, arm)
+    })
+}
+
+impl TrainedPolicy {
+    /// Loads the run directory `run` (one subtask's `gcda train` output) on `device`.
+    pub fn load(run: &Path, device: &Device) -> Result<Self, LoadError> {
+        let manifest: PolicyManifest = read_json(&run.join(POLICY_FILE))?;
+        let norms: Normalizers = read_json(&run.join(NORMALIZERS_FILE))?;
+        let mut p = Self {
+            manifest: manifest.clone(),
+            norms,
+            device: device.clone(),
+            gaze: None,
+            global: None,
+            local: BTreeMap::new(),
+            atc: None,
+            nsc: None,
+            case: None,
+        };
+        for n in &manifest.networks {
+            let net = load_net(run, &n.name, n.architecture, n.image, device)?;
+            let mismatch = || {
+                load_err(
+                    &best_weights(run, &n.name),
+                    format!("role {:?} does not fit architecture {:?}", n.role, n.architecture),
+                )
+            };
+            match (n.role, net) {
+                (Role::Gaze, Net::Gaze(g)) => p.gaze = Some(*g),
+                (Role::Global, Net::Global(g, img)) => p.global = Some((*g, img)),
+                (Role::Local(case), net @ (Net::Local(_) | Net::Global(..))) => {
+                    p.local.insert(case.index(), net);
+                }
+                (Role::Atc, Net::Classifier(c)) => p.atc = Some(*c),
+                (Role::Nsc, Net::Classifier(c)) => p.nsc = Some(*c),
+                (Role::Case, Net::Classifier(c)) => p.case = Some(*c),
+                _ => return Err(mismatch()),
+            }
+        }
+        let spec = manifest.subtask.spec();
+        let missing = |what: &str| {
+            load_err(
+                &run.join(POLICY_FILE),
+                format!(
+                    "subtask `{}` needs a {what} network; the run has none (trained with --only?)",
+                    manifest.subtask.name()
+                ),
+            )
+        };
+        if p.gaze.is_none() {
+            return Err(missing("gaze"));
+        }
+        if spec.has_global() && p.global.is_none() {
+            return Err(missing("global-action"));
+        }
+        if spec.has_local() && p.local.is_empty() {
+            return Err(missing("local-action"));
+        }
+        if spec.needs_atc && p.atc.is_none() {
+            return Err(missing("ATC"));
+        }
+        if spec.needs_nsc && p.nsc.is_none() {
+            return Err(missing("NSC"));
+        }
+        Ok(p)
+    }
+
+    /// Untrained networks of `subtask` for `method` at `preset` (freshly initialised, identity
+    /// normalisation): what latency benchmarks run, since the weights do not change the cost.
+    pub fn fresh(
+        subtask: SubtaskId,
+        method: crate::Method,
+        preset: crate::method::Preset,
+        device: &Device,
+    ) -> Result<Self, crate::PolicyError> {
+        use crate::method::{LocalNetConfig, Preset};
+        let spec = subtask.spec();
+        let vision = match preset {
+            Preset::Paper => gcda_types::VisionPreset::PAPER,
+            Preset::Sim | Preset::Tiny => gcda_types::VisionPreset::SIM,
+        };
+        let (w, h) = (vision.raw.width as f32, vision.raw.height as f32);
+        let id = Normalizer::identity;
+        let norms = Normalizers {
+            state: id(20),
+            action: id(14),
+            relative_goal: id(20),
+            force_torque: id(6),
+            gaze: Normalizer::from_stats(
+                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
+                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
+                1e-3,
+            )?,
+        };
+        let classifier = |n| match preset {
+            Preset::Paper => ConvClassifierConfig::paper(n),
+            _ => ConvClassifierConfig::sim(n),
+        };
+        let gaze = match preset {
+            Preset::Paper => GazePredictorConfig::paper(),
+            _ => GazePredictorConfig::sim(),
+        };
+        let global_cfg = method.global_config(preset);
+        let global_image = match global_cfg.vision {
+            crate::common::VisionConfig::Global(_) => ImageInput::Global,
+            crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
+        };
+        let mut local = BTreeMap::new();
+        if spec.has_local() {
+            let net = match method.local_config(preset, spec.uses_force_torque) {
+                LocalNetConfig::Reactive(c) => Net::Local(Box::new(c.init(device)?)),
+                LocalNetConfig::Trajectory(c) => Net::Global(Box::new(c.init(device)?), ImageInput::Fovea),
+            };
+            local.insert(HardToReachCase::Normal.index(), net);
+        }
+        Ok(Self {
+            manifest: PolicyManifest {
+                task: String::new(),
+                subtask,
+                method,
+                networks: vec![],
+            },
+            norms,
+            device: device.clone(),
+            gaze: Some(gaze.init(device)?),
+            global: spec
+                .has_global()
+                .then(|| global_cfg.init(device).map(|g| (g, global_image)))
+                .transpose()?,
+            local,
+            atc: spec.needs_atc.then(|| classifier(2).init(device)).transpose()?,
+            nsc: spec.needs_nsc.then(|| classifier(2).init(device)).transpose()?,
+            case: None,
+        })
+    }
+
+    /// The subtask these networks were trained for.
+    pub fn subtask(&self) -> SubtaskId {
+        self.manifest.subtask
+    }
+
+    /// The run's manifest.
+    pub fn manifest(&self) -> &PolicyManifest {
+        &self.manifest
+    }
+
+    fn classify(&self, net: &ConvClassifier, fovea: &StereoImage) -> Result<usize, String> {
+        let logits = net
+            .forward(image_tensor(fovea, &self.device)?)
+            .map_err(|e| e.to_string())?;
+        Ok(argmax(&host("logits", logits)?))
+    }
+
+    fn run_global(
+        &self,
+        net: &GlobalActionNet,
+        image: ImageInput,
+        input: &PolicyInput<'_>,
+    ) -> Result<PolicyOutput, String> {
+        let img = match image {
+            ImageInput::Fovea => input.fovea,
+            ImageInput::Global => input.global,
+        };
+        let state = input.state.encode();
+        let state_t = net
+            .use_state
+            .then(|| row(&self.norms.state, &state, &self.device))
+            .transpose()?;
+        let gaze_t = net
+            .use_gaze
+            .then(|| row(&self.norms.gaze, &input.gaze.encode(), &self.device))
+            .transpose()?;
+        let out = net
+            .forward(image_tensor(img, &self.device)?, state_t, gaze_t, None)
+            .map_err(|e| e.to_string())?;
+        let denorm_state = |xs: &[f32]| self.norms.state.denormalize_row(xs).map_err(|e| e.to_string());
+        let goal = match &out.goal {
+            Some(g) => Some(state_of(&denorm_state(&host("goal", g.clone())?)?)),
+            None => None,
+        };
+        if let Some(action) = out.action {
+            let a = self
+                .norms
+                .action
+                .denormalize_row(&host("action", action)?)
+                .map_err(|e| e.to_string())?;
+            return Ok(PolicyOutput::Step {
+                goal,
+                action: action_of(&a),
+            });
+        }
+        let (Some(traj), Some(&n)) = (out.trajectory, out.layout_lengths.first()) else {
+            return Err("the network returned neither a trajectory nor an action".into());
+        };
+        let [_, l, d] = traj.dims();
+        let flat = to_vec("trajectory", traj.reshape([l, d])).map_err(|e| e.to_string())?;
+        // Goal-conditioned: rows 0 .. n-1 are s_{t+1} .. s_{T-1}, the goal is s_T. NoGC: rows
+        // 0 .. n are s_{t+1} .. s_T and the last stands in for the goal.
+        let rows = if goal.is_some() { n.saturating_sub(1) } else { n };
+        let mut states = Vec::with_capacity(n);
+        for r in flat.chunks(d).take(rows) {
+            states.push(state_of(&denorm_state(r)?));
+        }
+        let goal = match goal {
+            Some(g) => {
+                states.push(g);
+                g
+            }
+            None => *states.last().ok_or("empty trajectory")?,
+        };
+        Ok(PolicyOutput::Trajectory { goal, states })
+    }
+}
+
+fn fail(stage: &'static str) -> impl Fn(String) -> PolicyError {
+    move |m| PolicyError::new(stage, m)
+}
+
+impl SubtaskPolicy for TrainedPolicy {
+    fn gaze(&mut self, global: &StereoImage) -> Result<Gaze, PolicyError> {
+        let net = self
+            .gaze
+            .as_ref()
+            .ok_or_else(|| PolicyError::new("gaze", "no gaze predictor"))?;
+        let t = image_tensor(global, &self.device).map_err(fail("gaze"))?;
+        let g = net
+            .predict_px(t)
+            .map_err(|e| PolicyError::new("gaze", e.to_string()))?;
+        g.into_iter()
+            .next()
+            .ok_or_else(|| PolicyError::new("gaze", "empty output"))
+    }
+
+    fn action_type(&mut self, fovea: &StereoImage) -> Result<ActionType, PolicyError> {
+        let net = self
+            .atc
+            .as_ref()
+            .ok_or_else(|| PolicyError::new("atc", "no ATC"))?;
+        Ok(match self.classify(net, fovea).map_err(fail("atc"))? {
+            0 => ActionType::Global,
+            _ => ActionType::Local,
+        })
+    }
+
+    fn global(&mut self, input: &PolicyInput<'_>) -> Result<PolicyOutput, PolicyError> {
+        let (net, image) = self
+            .global
+            .as_ref()
+            .ok_or_else(|| PolicyError::new("global", "no global-action network"))?;
+        self.run_global(net, *image, input).map_err(fail("global"))
+    }
+
+    fn local(&mut self, case: HardToReachCase, input: &PolicyInput<'_>) -> Result<PolicyOutput, PolicyError> {
+        let net = self
+            .local
+            .get(&case.index())
+            .or_else(|| self.local.get(&HardToReachCase::Normal.index()))
+            .ok_or_else(|| PolicyError::new("local", format!("no local-action network for {case:?}")))?;
+        match net {
+            Net::Local(net) => {
+                let ft = net
+                    .force_torque
+                    .then(|| {
+                        row(
+                            &self.norms.force_torque,
+                            &input.force_torque.encode(),
+                            &self.device,
+                        )
+                    })
+                    .transpose()
+                    .map_err(fail("local"))?;
+                let out = net
+                    .forward(
+                        image_tensor(input.fovea, &self.device).map_err(fail("local"))?,
+                        ft,
+                    )
+                    .map_err(|e| PolicyError::new("local", e.to_string()))?;
+                let a = host("action", out.action)
+                    .and_then(|v| self.norms.action.denormalize_row(&v).map_err(|e| e.to_string()))
+                    .map_err(fail("local"))?;
+                let goal = match out.relative_goal {
+                    Some(g) => {
+                        let rel = host("relative goal", g)
+                            .and_then(|v| {
+                                self.norms
+                                    .relative_goal
+                                    .denormalize_row(&v)
+                                    .map_err(|e| e.to_string())
+                            })
+                            .map_err(fail("local"))?;
+                        let s: Vec<f32> = input
+                            .state
+                            .encode()
+                            .iter()
+                            .zip(&rel)
+                            .map(|(a, b)| a + b)
+                            .collect();
+                        Some(state_of(&s))
+                    }
+                    None => None,
+                };
+                Ok(PolicyOutput::Step {
+                    goal,
+                    action: action_of(&a),
+                })
+            }
+            Net::Global(net, image) => self.run_global(net, *image, input).map_err(fail("local")),
+            _ => Err(PolicyError::new("local", "not an action network")),
+        }
+    }
+
+    fn next_step(&mut self, fovea: &StereoImage) -> Result<bool, PolicyError> {
+        let net = self
+            .nsc
+            .as_ref()
+            .ok_or_else(|| PolicyError::new("nsc", "no NSC"))?;
+        Ok(self.classify(net, fovea).map_err(fail("nsc"))? == 1)
+    }
+
+    fn hard_to_reach_case(&mut self, fovea: &StereoImage) -> Result<HardToReachCase, PolicyError> {
+        let Some(net) = self.case.as_ref() else {
+            return Ok(HardToReachCase::Normal);
+        };
+        let i = self.classify(net, fovea).map_err(fail("case"))?;
+        Ok(HardToReachCase::ALL
+            .get(i)
+            .copied()
+            .unwrap_or(HardToReachCase::Normal))
+    }
+}
+
+/// Several subtasks' trained policies for the task sequencer.
+#[derive(Debug, Default)]
+pub struct TrainedProvider {
+    policies: BTreeMap<SubtaskId, TrainedPolicy>,
+}
+
+impl TrainedProvider {
+    /// A provider of already-built policies.
+    pub fn from_policies(policies: Vec<TrainedPolicy>) -> Self {
+        Self {
+            policies: policies.into_iter().map(|p| (p.subtask(), p)).collect(),
+        }
+    }
+
+    /// Loads every run directory in `runs`; two runs of the same subtask are an error.
+    pub fn load(runs: &[PathBuf], device: &Device) -> Result<Self, LoadError> {
+        let mut policies = BTreeMap::new();
+        for run in runs {
+            let p = TrainedPolicy::load(run, device)?;
+            if policies.insert(p.subtask(), p).is_some() {
+                return Err(load_err(run, "a second run of the same subtask"));
+            }
+        }
+        Ok(Self { policies })
+    }
+
+    /// The subtasks it can run.
+    pub fn subtasks(&self) -> Vec<SubtaskId> {
+        self.policies.keys().copied().collect()
+    }
+}
+
+impl PolicyProvider for TrainedProvider {
+    fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError> {
+        self.policies
+            .get_mut(&subtask)
+            .map(|p| p as &mut dyn SubtaskPolicy)
+            .ok_or_else(|| {
+                PolicyError::new(
+                    "provider",
+                    format!("no trained models for subtask `{}`", subtask.name()),
+                )
+            })
+    }
+}

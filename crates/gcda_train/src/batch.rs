@@ -1,0 +1,325 @@
+//! Batches: normalisation statistics, host-side batch assembly with augmentation, and the
+//! background thread that assembles the next batches while the model trains on the current one.
+//!
+//! A batch is built from plain `f32` vectors on a loader thread (copy the decoded 8-bit images,
+//! augment them with a per-sample seed, scale to `[0, 1]`, normalise the vectors) and only turned
+//! into tensors on the training thread, so the network never waits for image work. The batch
+//! order and every augmentation draw derive from `(run seed, network, epoch, sample)`, so a run
+//! resumed at epoch `k` sees exactly the batches an uninterrupted run sees.
+
+use crate::augment::{AugmentConfig, augment_stereo, sample_seed};
+use crate::data::SubtaskData;
+use crate::error::{Result, TrainError};
+use burn::tensor::{Device, Tensor, TensorData};
+use gcda_nn::norm::Normalizer;
+pub use gcda_policy::bundle::Normalizers;
+use gcda_types::StereoImage;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, sync_channel};
+
+fn moments(rows: impl Iterator<Item = Vec<f32>>, d: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut n = 0f64;
+    let mut sum = vec![0f64; d];
+    let mut sq = vec![0f64; d];
+    for r in rows {
+        n += 1.0;
+        for (k, v) in r.iter().enumerate().take(d) {
+            sum[k] += f64::from(*v);
+            sq[k] += f64::from(*v) * f64::from(*v);
+        }
+    }
+    let n = n.max(1.0);
+    let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+    let std = sq
+        .iter()
+        .zip(&mean)
+        .map(|(q, m)| ((q / n - m * m).max(0.0)).sqrt() as f32)
+        .collect();
+    (mean.into_iter().map(|m| m as f32).collect(), std)
+}
+
+/// Normalisation statistics over the training episodes `episodes` (positions in `data.episodes`).
+pub fn fit_normalizers(data: &SubtaskData, episodes: &[usize]) -> Result<Normalizers> {
+    let all = data.indices(episodes, |_| true);
+    let acting = data.indices(episodes, |i| data.remaining(i) > 0);
+    let local = data.indices(episodes, |i| {
+        data.remaining(i) > 0 && data.samples[i].label == gcda_types::ActionTypeLabel::Local
+    });
+    let rel = |i: usize| -> Vec<f32> {
+        let g = data.goal(i);
+        g.iter().zip(&data.samples[i].state).map(|(a, b)| a - b).collect()
+    };
+    let norm = |(m, s): (Vec<f32>, Vec<f32>), floor: f32, what: &str| {
+        Normalizer::from_stats(m, s, floor).map_err(|e| TrainError::Config {
+            field: "normalizers",
+            message: format!("{what}: {e}"),
+        })
+    };
+    // Without local frames (a Global subtask) the relative goal is never used; keep it
+    // well-defined from all acting frames.
+    let rel_rows = if local.is_empty() { &acting } else { &local };
+    let [w, h] = data.raw_wh.map(|v| v as f32);
+    Ok(Normalizers {
+        state: norm(
+            moments(all.iter().map(|&i| data.samples[i].state.to_vec()), 20),
+            1e-3,
+            "state",
+        )?,
+        action: norm(
+            moments(acting.iter().map(|&i| data.samples[i].action.to_vec()), 14),
+            1e-4,
+            "action",
+        )?,
+        relative_goal: norm(
+            moments(rel_rows.iter().map(|&i| rel(i)), 20),
+            1e-3,
+            "relative goal",
+        )?,
+        force_torque: norm(
+            moments(all.iter().map(|&i| data.samples[i].force_torque.to_vec()), 6),
+            1e-2,
+            "force/torque",
+        )?,
+        gaze: norm(
+            (
+                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
+                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
+            ),
+            1e-3,
+            "gaze",
+        )?,
+    })
+}
+
+/// Which image a network looks at (the run's `policy.json` records it).
+pub use gcda_policy::bundle::ImageInput as ImageSource;
+
+/// One training item: a frame of one of the loader's datasets and its class label (classifiers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Item {
+    /// Which dataset of the loader (`0` unless the network trains on two subtasks, as the NSC).
+    pub source: usize,
+    /// Frame index in that dataset's samples.
+    pub index: usize,
+    /// Class label (0 for regression networks).
+    pub label: usize,
+}
+
+/// A batch as host vectors, ready to become tensors.
+#[derive(Debug, Clone)]
+pub struct HostBatch {
+    /// The items.
+    pub items: Vec<Item>,
+    /// `[b, 6, h, w]` in `[0, 1]`.
+    pub image: Vec<f32>,
+    /// `[w, h]` of `image`.
+    pub image_wh: [usize; 2],
+    /// `[b, 20]` normalised `s_t`.
+    pub state: Vec<f32>,
+    /// `[b, 4]` recorded gaze, raw pixels.
+    pub gaze_px: Vec<f32>,
+    /// `[b, 4]` normalised gaze.
+    pub gaze: Vec<f32>,
+    /// `[b, 14]` normalised `a_t`.
+    pub action: Vec<f32>,
+    /// `[b, 20]` normalised `s_T - s_t`.
+    pub relative_goal: Vec<f32>,
+    /// `[b, 20]` normalised `s_T`.
+    pub goal: Vec<f32>,
+    /// `T - t` per row.
+    pub lengths: Vec<usize>,
+    /// `[b, traj_len, 20]` normalised `s_{t+1} .. s_T`, zero-padded.
+    pub trajectory: Vec<f32>,
+    /// Rows of `trajectory` per batch row.
+    pub traj_len: usize,
+    /// `[b, 6]` normalised F/T.
+    pub force_torque: Vec<f32>,
+    /// Class labels.
+    pub labels: Vec<usize>,
+}
+
+impl HostBatch {
+    /// Rows.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether the batch has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// A `[b, d]` tensor from one of the vectors.
+    pub fn rows(&self, data: &[f32], d: usize, device: &Device) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(data.to_vec(), [self.len(), d]), device)
+    }
+
+    /// The image tensor.
+    pub fn image_tensor(&self, device: &Device) -> Tensor<4> {
+        let [w, h] = self.image_wh;
+        Tensor::from_data(TensorData::new(self.image.clone(), [self.len(), 6, h, w]), device)
+    }
+
+    /// The trajectory target tensor `[b, traj_len, 20]`.
+    pub fn trajectory_tensor(&self, device: &Device) -> Tensor<3> {
+        Tensor::from_data(
+            TensorData::new(self.trajectory.clone(), [self.len(), self.traj_len, 20]),
+            device,
+        )
+    }
+}
+
+/// What the loader assembles.
+#[derive(Debug, Clone)]
+pub struct LoaderSpec {
+    /// The datasets items refer to.
+    pub sources: Vec<Arc<SubtaskData>>,
+    /// Statistics (of source 0's training split).
+    pub norms: Arc<Normalizers>,
+    /// Image the network sees.
+    pub image: ImageSource,
+    /// Batch size.
+    pub batch_size: usize,
+    /// Augmentation of training batches.
+    pub augment: AugmentConfig,
+    /// Longest trajectory kept (`max_len` of the network); longer remainders are truncated.
+    pub max_len: usize,
+}
+
+fn push_image(out: &mut Vec<f32>, img: &StereoImage) {
+    for eye in [&img.left, &img.right] {
+        let (w, h) = (eye.width as usize, eye.height as usize);
+        for ch in 0..3 {
+            for p in 0..w * h {
+                out.push(f32::from(eye.data[p * 3 + ch]) / 255.0);
+            }
+        }
+    }
+}
+
+impl LoaderSpec {
+    /// Builds the batch of `items`; `seed` = `Some(run seed mixed with network and epoch)` augments
+    /// each row with its own derived seed, `None` leaves images untouched (validation).
+    pub fn build(&self, items: &[Item], seed: Option<(u64, u64)>) -> Result<HostBatch> {
+        let b = items.len();
+        let first = self.sources.first().ok_or(TrainError::Config {
+            field: "loader",
+            message: "no dataset".into(),
+        })?;
+        let image_wh = match self.image {
+            ImageSource::Fovea => first.fovea_wh,
+            ImageSource::Global => first.global_wh,
+        };
+        let traj_len = items
+            .iter()
+            .map(|it| self.sources[it.source].remaining(it.index).min(self.max_len))
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        let n = &self.norms;
+        let norm = |nz: &Normalizer, xs: &[f32]| {
+            nz.normalize_row(xs).map_err(|e| TrainError::Config {
+                field: "normalizers",
+                message: e.to_string(),
+            })
+        };
+        let mut out = HostBatch {
+            items: items.to_vec(),
+            image: Vec::with_capacity(b * 6 * image_wh[0] * image_wh[1]),
+            image_wh,
+            state: Vec::with_capacity(b * 20),
+            gaze_px: Vec::with_capacity(b * 4),
+            gaze: Vec::with_capacity(b * 4),
+            action: Vec::with_capacity(b * 14),
+            relative_goal: Vec::with_capacity(b * 20),
+            goal: Vec::with_capacity(b * 20),
+            lengths: Vec::with_capacity(b),
+            trajectory: vec![0.0; b * traj_len * 20],
+            traj_len,
+            force_torque: Vec::with_capacity(b * 6),
+            labels: Vec::with_capacity(b),
+        };
+        for (row, it) in items.iter().enumerate() {
+            let data = &self.sources[it.source];
+            let s = &data.samples[it.index];
+            let img = match self.image {
+                ImageSource::Fovea => &s.fovea,
+                ImageSource::Global => &s.global,
+            };
+            if [img.left.width as usize, img.left.height as usize] != image_wh {
+                return Err(TrainError::Invalid {
+                    path: data.root.clone(),
+                    field: format!(
+                        "episode {} frame {} image",
+                        data.episodes[s.episode].dataset_index, s.t
+                    ),
+                    message: format!(
+                        "{}x{}, expected {}x{}",
+                        img.left.width, img.left.height, image_wh[0], image_wh[1]
+                    ),
+                });
+            }
+            match seed {
+                Some((run, epoch)) => {
+                    let mut copy = img.clone();
+                    augment_stereo(
+                        &mut [&mut copy],
+                        &self.augment,
+                        sample_seed(run, epoch, (it.source as u64) << 32 | it.index as u64),
+                    );
+                    push_image(&mut out.image, &copy);
+                }
+                None => push_image(&mut out.image, img),
+            }
+            out.state.extend(norm(&n.state, &s.state)?);
+            out.gaze_px.extend_from_slice(&s.gaze);
+            out.gaze.extend(norm(&n.gaze, &s.gaze)?);
+            out.action.extend(norm(&n.action, &s.action)?);
+            let goal = data.goal(it.index);
+            let rel: Vec<f32> = goal.iter().zip(&s.state).map(|(a, b)| a - b).collect();
+            out.relative_goal.extend(norm(&n.relative_goal, &rel)?);
+            out.goal.extend(norm(&n.state, goal)?);
+            let future = data.future(it.index);
+            let len = future.len().min(self.max_len);
+            out.lengths.push(len.max(1));
+            for (j, st) in future.iter().take(len).enumerate() {
+                let at = (row * traj_len + j) * 20;
+                out.trajectory[at..at + 20].copy_from_slice(&norm(&n.state, st)?);
+            }
+            out.force_torque.extend(norm(&n.force_torque, &s.force_torque)?);
+            out.labels.push(it.label);
+        }
+        Ok(out)
+    }
+
+    /// The visiting order of an epoch: `items` shuffled with `seed` (deterministic).
+    pub fn epoch_order(items: &[Item], seed: u64) -> Vec<Item> {
+        let mut v = items.to_vec();
+        v.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        v
+    }
+
+    /// Starts a thread that assembles the batches of one epoch, in order, at most `ahead` batches
+    /// in advance. The last partial batch is kept.
+    pub fn spawn_epoch(
+        self: &Arc<Self>,
+        order: Vec<Item>,
+        seed: (u64, u64),
+        ahead: usize,
+    ) -> Receiver<Result<HostBatch>> {
+        let (tx, rx) = sync_channel(ahead.max(1));
+        let spec = Arc::clone(self);
+        std::thread::spawn(move || {
+            for chunk in order.chunks(spec.batch_size.max(1)) {
+                if tx.send(spec.build(chunk, Some(seed))).is_err() {
+                    break;
+                }
+            }
+        });
+        rx
+    }
+}

@@ -1,0 +1,410 @@
+//! One training job per network kind: how to build it, its loss on a batch, and its validation
+//! metrics (the ones the paper reports: goal error in mm, classifier accuracy, gaze error in px).
+
+use crate::batch::{HostBatch, ImageSource, Normalizers};
+use crate::error::{Result, TrainError};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+use gcda_nn::check::to_vec;
+use gcda_policy::classifier::{ConvClassifier, ConvClassifierConfig};
+use gcda_policy::common::OptimConfig;
+use gcda_policy::gaze::{GazePredictor, GazePredictorConfig};
+use gcda_policy::global::{GlobalActionConfig, GlobalActionNet, GlobalOutputKind};
+use gcda_policy::local::{LocalActionConfig, LocalActionNet};
+use gcda_policy::loss::{GlobalTargets, cross_entropy, global_loss, local_loss};
+use serde::Serialize;
+use std::path::Path;
+
+/// Metric names and values of one evaluation.
+pub type Metrics = Vec<(&'static str, f64)>;
+
+/// A loss and its named parts.
+pub struct Loss {
+    /// What is minimised.
+    pub total: Tensor<1>,
+    /// Named parts.
+    pub parts: Vec<(&'static str, Tensor<1>)>,
+}
+
+fn policy(e: gcda_policy::PolicyError) -> TrainError {
+    TrainError::Config {
+        field: "network",
+        message: e.to_string(),
+    }
+}
+
+fn nn(e: gcda_nn::NnError) -> TrainError {
+    TrainError::Config {
+        field: "network",
+        message: e.to_string(),
+    }
+}
+
+/// Everything the generic loop needs to know about one network.
+pub trait Job: Send + Sync {
+    /// The burn module.
+    type Model: Module + Clone;
+    /// Its config (saved beside the weights).
+    type Config: Serialize;
+
+    /// The config.
+    fn config(&self) -> &Self::Config;
+    /// Optimiser settings.
+    fn optim(&self) -> OptimConfig;
+    /// Builds the initial network.
+    fn init(&self, device: &Device) -> Result<Self::Model>;
+    /// Loss of a (training) batch.
+    fn loss(&self, model: &Self::Model, batch: &HostBatch, device: &Device) -> Result<Loss>;
+    /// Validation metrics over `batches` with a validation-mode model; must include `loss`.
+    fn evaluate(&self, model: &Self::Model, batches: &[HostBatch], device: &Device) -> Result<Metrics>;
+
+    /// Saves the weights and config.
+    fn save(&self, model: &Self::Model, path: &Path) -> Result<()> {
+        gcda_nn::checkpoint::save(model, self.config(), path).map_err(nn)
+    }
+
+    /// Loads weights saved by [`Self::save`] into a freshly initialised network.
+    fn load(&self, path: &Path, device: &Device) -> Result<Self::Model> {
+        gcda_nn::checkpoint::load_weights(self.init(device)?, path).map_err(nn)
+    }
+}
+
+fn scalar(t: Tensor<1>) -> Result<f64> {
+    Ok(f64::from(
+        to_vec("loss", t)
+            .map_err(nn)?
+            .first()
+            .copied()
+            .unwrap_or(f32::NAN),
+    ))
+}
+
+/// Mean over batches of per-batch values weighted by batch size.
+struct Mean {
+    sums: Vec<(&'static str, f64, f64)>,
+}
+
+impl Mean {
+    fn new() -> Self {
+        Self { sums: vec![] }
+    }
+    fn add(&mut self, name: &'static str, value: f64, weight: f64) {
+        match self.sums.iter_mut().find(|(n, _, _)| *n == name) {
+            Some(e) => {
+                e.1 += value * weight;
+                e.2 += weight;
+            }
+            None => self.sums.push((name, value * weight, weight)),
+        }
+    }
+    fn finish(self) -> Metrics {
+        self.sums
+            .into_iter()
+            .map(|(n, s, w)| (n, if w > 0.0 { s / w } else { f64::NAN }))
+            .collect()
+    }
+}
+
+/// Euclidean error in mm of the right arm's xyz (state columns 10..13) between normalised rows.
+fn right_xyz_mm(
+    pred: &[f32],
+    target: &[f32],
+    norm: &gcda_nn::norm::Normalizer,
+    d: usize,
+    at: usize,
+) -> Result<Vec<f64>> {
+    pred.chunks(d)
+        .zip(target.chunks(d))
+        .map(|(p, t)| {
+            let p = norm.denormalize_row(p).map_err(nn)?;
+            let t = norm.denormalize_row(t).map_err(nn)?;
+            let e: f64 = (at..at + 3).map(|k| f64::from(p[k] - t[k]).powi(2)).sum();
+            Ok(e.sqrt() * 1000.0)
+        })
+        .collect()
+}
+
+// ---------- gaze ----------
+
+/// The gaze predictor on the global image.
+pub struct GazeJob {
+    /// Network config.
+    pub cfg: GazePredictorConfig,
+}
+
+impl Job for GazeJob {
+    type Model = GazePredictor;
+    type Config = GazePredictorConfig;
+
+    fn config(&self) -> &Self::Config {
+        &self.cfg
+    }
+    fn optim(&self) -> OptimConfig {
+        self.cfg.optim
+    }
+    fn init(&self, device: &Device) -> Result<Self::Model> {
+        self.cfg.init(device).map_err(policy)
+    }
+    fn loss(&self, model: &GazePredictor, batch: &HostBatch, device: &Device) -> Result<Loss> {
+        let params = model.forward(batch.image_tensor(device)).map_err(policy)?;
+        let nll = model
+            .loss_px(&params, batch.rows(&batch.gaze_px, 4, device))
+            .map_err(policy)?;
+        Ok(Loss {
+            total: nll.clone(),
+            parts: vec![("nll", nll)],
+        })
+    }
+    fn evaluate(&self, model: &GazePredictor, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
+        let mut m = Mean::new();
+        for b in batches {
+            let w = b.len() as f64;
+            let loss = self.loss(model, b, device)?;
+            m.add("loss", scalar(loss.total)?, w);
+            let pred = model.predict_px(b.image_tensor(device)).map_err(policy)?;
+            for (g, t) in pred.iter().zip(b.gaze_px.chunks(4)) {
+                let p = g.encode();
+                let l = f64::from((p[0] - t[0]).hypot(p[1] - t[1]));
+                let r = f64::from((p[2] - t[2]).hypot(p[3] - t[3]));
+                m.add("gaze_error_px", (l + r) / 2.0, 1.0);
+                m.add(
+                    "gaze_error_pct_width",
+                    100.0 * (l + r) / 2.0 / model.raw_wh[0] as f64,
+                    1.0,
+                );
+            }
+        }
+        Ok(m.finish())
+    }
+}
+
+// ---------- global (and the Traj local network, which is the global architecture) ----------
+
+/// A [`GlobalActionNet`]: the global action, the Dual-resolution global action (global image), or
+/// the Traj ablation's local action (fovea only).
+pub struct GlobalJob {
+    /// Network config.
+    pub cfg: GlobalActionConfig,
+    /// The image it sees.
+    pub image: ImageSource,
+    /// Normalisation (for mm metrics).
+    pub norms: std::sync::Arc<Normalizers>,
+}
+
+impl GlobalJob {
+    fn forward(
+        &self,
+        model: &GlobalActionNet,
+        b: &HostBatch,
+        device: &Device,
+        teacher: bool,
+    ) -> Result<gcda_policy::global::GlobalOutput> {
+        let state = self.cfg.use_state.then(|| b.rows(&b.state, 20, device));
+        let gaze = self.cfg.use_gaze.then(|| b.rows(&b.gaze, 4, device));
+        let lengths = teacher.then_some(b.lengths.as_slice());
+        model
+            .forward(b.image_tensor(device), state, gaze, lengths)
+            .map_err(policy)
+    }
+}
+
+impl Job for GlobalJob {
+    type Model = GlobalActionNet;
+    type Config = GlobalActionConfig;
+
+    fn config(&self) -> &Self::Config {
+        &self.cfg
+    }
+    fn optim(&self) -> OptimConfig {
+        self.cfg.optim
+    }
+    fn init(&self, device: &Device) -> Result<Self::Model> {
+        self.cfg.init(device).map_err(policy)
+    }
+    fn loss(&self, model: &GlobalActionNet, b: &HostBatch, device: &Device) -> Result<Loss> {
+        let out = self.forward(model, b, device, true)?;
+        let targets = GlobalTargets {
+            goal: self.cfg.goal_conditioned.then(|| b.rows(&b.goal, 20, device)),
+            lengths: b.lengths.clone(),
+            trajectory: Some(b.trajectory_tensor(device)),
+            action: Some(b.rows(&b.action, 14, device)),
+        };
+        let parts = global_loss(&out, &targets, self.cfg.max_len).map_err(policy)?;
+        Ok(Loss {
+            total: parts.total,
+            parts: parts.parts,
+        })
+    }
+    fn evaluate(&self, model: &GlobalActionNet, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
+        let mut m = Mean::new();
+        for b in batches {
+            let w = b.len() as f64;
+            let loss = self.loss(model, b, device)?;
+            m.add("loss", scalar(loss.total)?, w);
+            for (name, p) in loss.parts {
+                m.add(name, scalar(p)?, w);
+            }
+            // Free-running (predicted length) outputs, as at test time.
+            let out = self.forward(model, b, device, false)?;
+            if let Some(goal) = out.goal {
+                let g = to_vec("goal", goal).map_err(nn)?;
+                for e in right_xyz_mm(&g, &b.goal, &self.norms.state, 20, 10)? {
+                    m.add("goal_error_mm", e, 1.0);
+                }
+            }
+            if let Some(len) = out.length {
+                let l = to_vec("length", len).map_err(nn)?;
+                for (p, t) in l.iter().zip(&b.lengths) {
+                    m.add(
+                        "length_error_steps",
+                        (f64::from(*p) * self.cfg.max_len as f64 - *t as f64).abs(),
+                        1.0,
+                    );
+                }
+            }
+            if let Some(action) = out
+                .action
+                .filter(|_| self.cfg.output == GlobalOutputKind::Reactive)
+            {
+                let a = to_vec("action", action).map_err(nn)?;
+                for e in right_xyz_mm(&a, &b.action, &self.norms.action, 14, 7)? {
+                    m.add("action_error_mm", e, 1.0);
+                }
+            }
+        }
+        Ok(m.finish())
+    }
+}
+
+// ---------- local ----------
+
+/// The reactive local-action network on the fovea.
+pub struct LocalJob {
+    /// Network config.
+    pub cfg: LocalActionConfig,
+    /// Normalisation (for mm metrics).
+    pub norms: std::sync::Arc<Normalizers>,
+}
+
+impl LocalJob {
+    fn run(
+        &self,
+        model: &LocalActionNet,
+        b: &HostBatch,
+        device: &Device,
+    ) -> Result<(gcda_policy::local::LocalOutput, Loss)> {
+        let ft = self.cfg.force_torque.then(|| b.rows(&b.force_torque, 6, device));
+        let out = model.forward(b.image_tensor(device), ft).map_err(policy)?;
+        let goal = self
+            .cfg
+            .goal_conditioned
+            .then(|| b.rows(&b.relative_goal, 20, device));
+        let parts = local_loss(&out, b.rows(&b.action, 14, device), goal).map_err(policy)?;
+        Ok((
+            out,
+            Loss {
+                total: parts.total,
+                parts: parts.parts,
+            },
+        ))
+    }
+}
+
+impl Job for LocalJob {
+    type Model = LocalActionNet;
+    type Config = LocalActionConfig;
+
+    fn config(&self) -> &Self::Config {
+        &self.cfg
+    }
+    fn optim(&self) -> OptimConfig {
+        self.cfg.optim
+    }
+    fn init(&self, device: &Device) -> Result<Self::Model> {
+        self.cfg.init(device).map_err(policy)
+    }
+    fn loss(&self, model: &LocalActionNet, b: &HostBatch, device: &Device) -> Result<Loss> {
+        Ok(self.run(model, b, device)?.1)
+    }
+    fn evaluate(&self, model: &LocalActionNet, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
+        let mut m = Mean::new();
+        for b in batches {
+            let w = b.len() as f64;
+            let (out, loss) = self.run(model, b, device)?;
+            m.add("loss", scalar(loss.total)?, w);
+            for (name, p) in loss.parts {
+                m.add(name, scalar(p)?, w);
+            }
+            let a = to_vec("action", out.action).map_err(nn)?;
+            for e in right_xyz_mm(&a, &b.action, &self.norms.action, 14, 7)? {
+                m.add("action_error_mm", e, 1.0);
+            }
+            if let Some(g) = out.relative_goal {
+                let g = to_vec("relative goal", g).map_err(nn)?;
+                for e in right_xyz_mm(&g, &b.relative_goal, &self.norms.relative_goal, 20, 10)? {
+                    m.add("goal_error_mm", e, 1.0);
+                }
+            }
+        }
+        Ok(m.finish())
+    }
+}
+
+// ---------- classifiers ----------
+
+/// ATC, NSC or hard-to-reach case classifier on the fovea.
+pub struct ClassifierJob {
+    /// Network config.
+    pub cfg: ConvClassifierConfig,
+}
+
+impl ClassifierJob {
+    fn run(&self, model: &ConvClassifier, b: &HostBatch, device: &Device) -> Result<(Tensor<2>, Tensor<1>)> {
+        let logits = model.forward(b.image_tensor(device)).map_err(policy)?;
+        let loss = cross_entropy(logits.clone(), &b.labels).map_err(policy)?;
+        Ok((logits, loss))
+    }
+}
+
+impl Job for ClassifierJob {
+    type Model = ConvClassifier;
+    type Config = ConvClassifierConfig;
+
+    fn config(&self) -> &Self::Config {
+        &self.cfg
+    }
+    fn optim(&self) -> OptimConfig {
+        self.cfg.optim
+    }
+    fn init(&self, device: &Device) -> Result<Self::Model> {
+        self.cfg.init(device).map_err(policy)
+    }
+    fn loss(&self, model: &ConvClassifier, b: &HostBatch, device: &Device) -> Result<Loss> {
+        let (_, loss) = self.run(model, b, device)?;
+        Ok(Loss {
+            total: loss.clone(),
+            parts: vec![("cross_entropy", loss)],
+        })
+    }
+    fn evaluate(&self, model: &ConvClassifier, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
+        let mut m = Mean::new();
+        let k = self.cfg.n_classes;
+        for b in batches {
+            let (logits, loss) = self.run(model, b, device)?;
+            m.add("loss", scalar(loss)?, b.len() as f64);
+            let l = to_vec("logits", logits).map_err(nn)?;
+            for (row, &label) in l.chunks(k).zip(&b.labels) {
+                let arg = row
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0, f32::NEG_INFINITY),
+                        |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc },
+                    )
+                    .0;
+                m.add("accuracy", if arg == label { 1.0 } else { 0.0 }, 1.0);
+            }
+        }
+        Ok(m.finish())
+    }
+}

@@ -1,0 +1,881 @@
+//! `gcda train`: every network Table I gives one subtask, trained the paper's way into one run
+//! directory, with a summary of the validation metrics the paper reports.
+//!
+//! Which networks (Table I, [`gcda_types::SubtaskSpec`]): the gaze predictor always; the
+//! global-action network unless the subtask is hand-crafted; the local-action network for
+//! Global->Local / Local->Global subtasks (one per hard-to-reach case when the data has the
+//! FromLeft/FromRight cases, plus the case classifier); the ATC where Table I says "ATC"; the NSC
+//! where it says "NSC" (it needs `next_data`, the next subtask's demonstrations: the paper trains
+//! it on foveated images of ReachRight vs PeelRight).
+//!
+//! Which frames (appendix "Model training"): the global network on every step `t < T`, the local
+//! network only on steps labelled local, the ATC on every labelled frame (class 0 = global,
+//! 1 = local), the gaze predictor on every frame, the case classifier on every frame labelled with
+//! its episode's case, the NSC on every frame of both subtasks (0 = this subtask, 1 = next).
+
+use crate::augment::AugmentConfig;
+use crate::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
+use crate::data::SubtaskData;
+use crate::error::{Result, TrainError, io};
+use crate::fit::{FitConfig, FitEnd, FitState, fit, progress_bar};
+use crate::jobs::{ClassifierJob, GazeJob, GlobalJob, Job, LocalJob};
+use crate::metrics::MetricsLog;
+use crate::rundir::{RunDir, RunManifest, dataset_fingerprint, write_atomic};
+use crate::split::EpisodeSplit;
+use gcda_policy::Method;
+use gcda_policy::bundle::{Architecture, NetworkEntry, POLICY_FILE, PolicyManifest, Role};
+use gcda_policy::classifier::ConvClassifierConfig;
+use gcda_policy::gaze::GazePredictorConfig;
+use gcda_policy::method::{LocalNetConfig, Preset};
+use gcda_types::{ActionTypeLabel, HardToReachCase, SubtaskId, TaskId};
+use indicatif::MultiProgress;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A network a subtask may need.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NetworkKind {
+    /// Gaze predictor.
+    Gaze,
+    /// Global-action network.
+    Global,
+    /// Local-action network(s).
+    Local,
+    /// Action-type classifier.
+    Atc,
+    /// Next-step classifier.
+    Nsc,
+    /// Hard-to-reach case classifier.
+    Case,
+}
+
+impl NetworkKind {
+    /// All kinds, in training order.
+    pub const ALL: [NetworkKind; 6] = [
+        NetworkKind::Gaze,
+        NetworkKind::Atc,
+        NetworkKind::Nsc,
+        NetworkKind::Case,
+        NetworkKind::Global,
+        NetworkKind::Local,
+    ];
+
+    /// The `--only` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            NetworkKind::Gaze => "gaze",
+            NetworkKind::Global => "global",
+            NetworkKind::Local => "local",
+            NetworkKind::Atc => "atc",
+            NetworkKind::Nsc => "nsc",
+            NetworkKind::Case => "case",
+        }
+    }
+}
+
+impl std::str::FromStr for NetworkKind {
+    type Err = TrainError;
+    fn from_str(s: &str) -> Result<Self> {
+        NetworkKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| TrainError::Config {
+                field: "only",
+                message: format!(
+                    "unknown network `{s}`; expected one of gaze, global, local, atc, nsc, case"
+                ),
+            })
+    }
+}
+
+/// Epochs and learning rates per network.
+///
+/// `paper`: the paper's recipe — 500 epochs for GraspNeck/Reach* and 300 for the other subtasks,
+/// lr 1e-5 for the action networks and 1e-4 for the gaze predictor (appendix "Model training").
+/// Paper-silent: the classifiers (ATC, NSC, case) get the action networks' lr and epochs.
+///
+/// `sim`: a short CPU schedule that fits a 200-demonstration GraspNeck run into 20 minutes on a
+/// 2-core machine. It takes ~1/100 of the paper's optimiser steps, so the action networks and
+/// classifiers start at lr 1e-3 (gaze keeps the paper's 1e-4) and decay by cosine to 1% of it
+/// (paper-silent): at 1e-5 and 1e-4 the ATC had not left its class prior after 4 epochs (78% = the
+/// share of local frames) and the goal error was still 110 mm / 31 mm; at a constant 1e-3 the
+/// validation goal error jumped between 17 and 21 mm from epoch 6 on (measured on a 110-demo set;
+/// see the crate README).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    /// Gaze predictor epochs.
+    pub gaze: usize,
+    /// Global / local action network epochs.
+    pub action: usize,
+    /// ATC / NSC / case classifier epochs.
+    pub classifier: usize,
+    /// Gaze predictor learning rate.
+    pub gaze_lr: f64,
+    /// Action network learning rate.
+    pub action_lr: f64,
+    /// Classifier learning rate.
+    pub classifier_lr: f64,
+    /// Learning-rate decay over each network's run.
+    pub decay: LrDecay,
+}
+
+/// How the learning rate changes over a network's training.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrDecay {
+    /// The same rate throughout (the paper states no schedule).
+    Constant,
+    /// Cosine from the rate down to `final_fraction` of it at the last step.
+    Cosine {
+        /// The rate at the last step, as a fraction of the first.
+        final_fraction: f64,
+    },
+}
+
+impl LrDecay {
+    /// The multiplier at `step` of `total` steps.
+    pub fn factor(self, step: u64, total: u64) -> f64 {
+        match self {
+            LrDecay::Constant => 1.0,
+            LrDecay::Cosine { final_fraction } => {
+                let x = (step as f64 / total.max(1) as f64).min(1.0);
+                final_fraction + (1.0 - final_fraction) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+        }
+    }
+}
+
+impl Schedule {
+    /// The schedule of `preset` for `subtask`.
+    pub fn for_preset(preset: Preset, subtask: SubtaskId) -> Self {
+        match preset {
+            Preset::Paper => {
+                let long = matches!(
+                    subtask,
+                    SubtaskId::GraspNeck | SubtaskId::ReachRight | SubtaskId::ReachLeft
+                );
+                let e = if long { 500 } else { 300 };
+                Self {
+                    gaze: e,
+                    action: e,
+                    classifier: e,
+                    gaze_lr: 1e-4,
+                    action_lr: 1e-5,
+                    classifier_lr: 1e-5,
+                    decay: LrDecay::Constant,
+                }
+            }
+            Preset::Sim => Self {
+                gaze: 6,
+                action: 8,
+                classifier: 3,
+                gaze_lr: 1e-4,
+                action_lr: 1e-3,
+                classifier_lr: 1e-3,
+                decay: LrDecay::Cosine { final_fraction: 0.01 },
+            },
+            Preset::Tiny => Self {
+                gaze: 2,
+                action: 2,
+                classifier: 2,
+                gaze_lr: 1e-3,
+                action_lr: 1e-3,
+                classifier_lr: 1e-3,
+                decay: LrDecay::Constant,
+            },
+        }
+    }
+
+    /// The same schedule with every network trained for `epochs`.
+    pub fn with_epochs(self, epochs: usize) -> Self {
+        Self {
+            gaze: epochs,
+            action: epochs,
+            classifier: epochs,
+            ..self
+        }
+    }
+
+    fn epochs(&self, kind: NetworkKind) -> usize {
+        match kind {
+            NetworkKind::Gaze => self.gaze,
+            NetworkKind::Global | NetworkKind::Local => self.action,
+            NetworkKind::Atc | NetworkKind::Nsc | NetworkKind::Case => self.classifier,
+        }
+    }
+
+    fn lr(&self, kind: NetworkKind) -> f64 {
+        match kind {
+            NetworkKind::Gaze => self.gaze_lr,
+            NetworkKind::Global | NetworkKind::Local => self.action_lr,
+            NetworkKind::Atc | NetworkKind::Nsc | NetworkKind::Case => self.classifier_lr,
+        }
+    }
+}
+
+/// What `gcda train` was asked to do.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// The subtask's dataset.
+    pub data: PathBuf,
+    /// The next subtask's dataset (NSC only).
+    pub next_data: Option<PathBuf>,
+    /// Task.
+    pub task: TaskId,
+    /// Subtask.
+    pub subtask: SubtaskId,
+    /// Network size preset.
+    pub preset: Preset,
+    /// Method of the ablation table.
+    pub method: Method,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Train only these networks (`None`: every network the subtask needs).
+    pub only: Option<Vec<NetworkKind>>,
+    /// Continue an interrupted run.
+    pub resume: bool,
+    /// Run seed.
+    pub seed: u64,
+    /// Epochs and learning rates (`None`: [`Schedule::for_preset`]).
+    pub schedule: Option<Schedule>,
+    /// Show progress bars.
+    pub progress: bool,
+    /// Stop after this many epochs in total in this invocation (tests of resume).
+    pub stop_after: Option<usize>,
+}
+
+/// The training configuration recorded in the run manifest (a resume must match it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Task name.
+    pub task: String,
+    /// Subtask name.
+    pub subtask: String,
+    /// Preset.
+    pub preset: Preset,
+    /// Method.
+    pub method: Method,
+    /// Networks trained, by checkpoint name.
+    pub networks: Vec<String>,
+    /// Epochs and learning rates.
+    pub schedule: Schedule,
+    /// Validation fraction of episodes (paper-silent: 10%).
+    pub val_fraction: f64,
+    /// Augmentation of training images.
+    pub augment: AugmentConfig,
+    /// The next subtask's dataset (NSC).
+    pub next_data: Option<PathBuf>,
+}
+
+/// One network's line in the summary.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NetworkSummary {
+    /// Checkpoint name (`gaze`, `global`, `local`, `local-from-left`, `atc`, ...).
+    pub name: String,
+    /// Its final state (epochs, best epoch, metrics, time).
+    pub state: FitState,
+}
+
+/// `summary.json` of a run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// The run directory.
+    pub run: PathBuf,
+    /// The configuration.
+    pub config: TrainConfig,
+    /// Episodes in the training split.
+    pub train_episodes: usize,
+    /// Episodes in the validation split.
+    pub val_episodes: usize,
+    /// Every network trained.
+    pub networks: Vec<NetworkSummary>,
+    /// Whether every network finished (false when stopped early).
+    pub complete: bool,
+}
+
+impl TrainSummary {
+    /// A best-epoch validation metric of a network.
+    pub fn best(&self, network: &str, metric: &str) -> Option<f64> {
+        self.networks
+            .iter()
+            .find(|n| n.name == network)?
+            .state
+            .best_val
+            .iter()
+            .find(|(k, _)| k == metric)
+            .map(|(_, v)| *v)
+    }
+
+    /// The summary as a markdown table.
+    pub fn to_markdown(&self) -> String {
+        let mut s = format!(
+            "# Training run: {} / {} ({}, {})\n\n{} training / {} validation episodes. Metrics on the validation split at the best epoch (lowest validation loss).\n\n| network | epochs | best epoch | steps | time (s) | validation metrics |\n|---|---|---|---|---|---|\n",
+            self.config.task,
+            self.config.subtask,
+            self.config.method.paper_label(),
+            match self.config.preset {
+                Preset::Paper => "paper",
+                Preset::Sim => "sim",
+                Preset::Tiny => "tiny",
+            },
+            self.train_episodes,
+            self.val_episodes
+        );
+        for n in &self.networks {
+            let m: Vec<String> = n
+                .state
+                .best_val
+                .iter()
+                .map(|(k, v)| format!("{k} {v:.4}"))
+                .collect();
+            s.push_str(&format!(
+                "| {} | {}/{} | {} | {} | {:.0} | {} |\n",
+                n.name,
+                n.state.epochs_done,
+                n.state.epochs,
+                n.state.best_epoch,
+                n.state.steps,
+                n.state.seconds,
+                m.join(", ")
+            ));
+        }
+        s.push_str("\nCurves: `curves/<network>_<metric>.png`. Raw values: `metrics.csv`.\n");
+        s
+    }
+}
+
+fn config_error(field: &'static str, message: String) -> TrainError {
+    TrainError::Config { field, message }
+}
+
+/// A network to train: its checkpoint name and how to build it.
+enum Plan {
+    Gaze(GazeJob),
+    Global(GlobalJob),
+    Local(LocalJob),
+    Classifier(ClassifierJob),
+}
+
+struct Planned {
+    name: String,
+    kind: NetworkKind,
+    role: Role,
+    plan: Plan,
+    image: ImageSource,
+    train: Vec<Item>,
+    val: Vec<Item>,
+    max_len: usize,
+}
+
+fn check_wh(what: &str, config: [usize; 2], data: [usize; 2], adopt: bool) -> Result<[usize; 2]> {
+    if adopt || config == data {
+        return Ok(data);
+    }
+    Err(config_error(
+        "preset",
+        format!(
+            "{what}: the preset expects {}x{}, the dataset has {}x{}; collect with the matching --preset",
+            config[0], config[1], data[0], data[1]
+        ),
+    ))
+}
+
+/// Trains every network `opts` asks for and writes the run directory; returns the summary (also
+/// written as `summary.json` and `summary.md`).
+pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
+    let spec = opts.subtask.spec();
+    if !opts.task.spec().subtasks.contains(&opts.subtask) {
+        return Err(config_error(
+            "subtask",
+            format!(
+                "`{}` is not a subtask of task `{}`",
+                opts.subtask.name(),
+                opts.task.name()
+            ),
+        ));
+    }
+    if !spec.has_global() {
+        return Err(config_error(
+            "subtask",
+            format!(
+                "`{}` is hand-crafted: it has no networks to train",
+                opts.subtask.name()
+            ),
+        ));
+    }
+    let multi = MultiProgress::new();
+    if !opts.progress {
+        multi.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let load_bar = multi.add(progress_bar(opts.progress));
+    load_bar.set_prefix("decode");
+    let load = |root: &Path, subtask: SubtaskId| -> Result<Arc<SubtaskData>> {
+        let n = gcda_data::Dataset::open(root)
+            .map(|d| d.num_episodes())
+            .unwrap_or(0);
+        load_bar.set_length(n as u64);
+        load_bar.set_position(0);
+        load_bar.set_message(format!("{}", root.display()));
+        let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Ok(Arc::new(SubtaskData::load(root, subtask, workers, &|| {
+            load_bar.inc(1)
+        })?))
+    };
+    let data = load(&opts.data, opts.subtask)?;
+    let split = EpisodeSplit::new(data.episodes.len(), 0.1, opts.seed);
+    let norms = Arc::new(fit_normalizers(&data, &split.train)?);
+    let adopt = opts.preset == Preset::Tiny;
+    let augment = AugmentConfig::default();
+
+    let want = |k: NetworkKind| opts.only.as_ref().is_none_or(|o| o.contains(&k));
+    let cases: Vec<HardToReachCase> = {
+        let mut c: Vec<_> = data.episodes.iter().map(|e| e.case).collect();
+        c.sort_by_key(|c| c.index());
+        c.dedup();
+        c
+    };
+    let per_case = spec.has_hard_to_reach_cases && cases.len() > 1;
+    let items = |episodes: &[usize], keep: &dyn Fn(usize) -> Option<usize>| -> Vec<Item> {
+        data.indices(episodes, |i| keep(i).is_some())
+            .into_iter()
+            .filter_map(|i| {
+                keep(i).map(|label| Item {
+                    source: 0,
+                    index: i,
+                    label,
+                })
+            })
+            .collect()
+    };
+    let both = |keep: &dyn Fn(usize) -> Option<usize>| (items(&split.train, keep), items(&split.val, keep));
+    let schedule = opts
+        .schedule
+        .unwrap_or_else(|| Schedule::for_preset(opts.preset, opts.subtask));
+    let with_lr = |mut o: gcda_policy::common::OptimConfig, kind: NetworkKind| {
+        o.learning_rate = schedule.lr(kind);
+        o
+    };
+
+    let mut planned: Vec<Planned> = vec![];
+    let mut nsc_next: Option<Arc<SubtaskData>> = None;
+    if want(NetworkKind::Gaze) {
+        let mut cfg = match opts.preset {
+            Preset::Paper => GazePredictorConfig::paper(),
+            Preset::Sim => GazePredictorConfig::sim(),
+            Preset::Tiny => GazePredictorConfig::tiny(),
+        };
+        cfg.image_wh = check_wh("gaze predictor global image", cfg.image_wh, data.global_wh, adopt)?;
+        cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
+        cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
+        let (train, val) = both(&|_| Some(0));
+        planned.push(Planned {
+            name: "gaze".into(),
+            kind: NetworkKind::Gaze,
+            role: Role::Gaze,
+            plan: Plan::Gaze(GazeJob { cfg }),
+            image: ImageSource::Global,
+            train,
+            val,
+            max_len: 1,
+        });
+    }
+    let classifier = |n: usize| -> ConvClassifierConfig {
+        match opts.preset {
+            Preset::Paper => ConvClassifierConfig::paper(n),
+            Preset::Sim => ConvClassifierConfig::sim(n),
+            Preset::Tiny => ConvClassifierConfig::tiny(n),
+        }
+    };
+    if spec.needs_atc && want(NetworkKind::Atc) {
+        let mut cfg = classifier(2);
+        cfg.fovea_wh = check_wh("ATC fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
+        cfg.optim = with_lr(cfg.optim, NetworkKind::Atc);
+        let (train, val) = both(&|i| match data.samples[i].label {
+            ActionTypeLabel::Global => Some(0),
+            ActionTypeLabel::Local => Some(1),
+            ActionTypeLabel::Unlabelled => None,
+        });
+        planned.push(Planned {
+            name: "atc".into(),
+            kind: NetworkKind::Atc,
+            role: Role::Atc,
+            plan: Plan::Classifier(ClassifierJob { cfg }),
+            image: ImageSource::Fovea,
+            train,
+            val,
+            max_len: 1,
+        });
+    }
+    if spec.needs_nsc && want(NetworkKind::Nsc) {
+        let next_root = opts.next_data.as_ref().ok_or_else(|| {
+            config_error(
+                "next_data",
+                format!(
+                    "`{}` needs a next-step classifier, trained on this subtask's and the next subtask's foveae: pass --next-data DIR (or --only without nsc)",
+                    opts.subtask.name()
+                ),
+            )
+        })?;
+        let task = opts.task.spec();
+        let pos = task.subtasks.iter().position(|s| *s == opts.subtask).unwrap_or(0);
+        let next_id = task
+            .subtasks
+            .iter()
+            .skip(pos + 1)
+            .find(|s| s.spec().has_global())
+            .copied()
+            .ok_or_else(|| config_error("subtask", "no next subtask to classify against".into()))?;
+        let next = load(next_root, next_id)?;
+        let next_split = EpisodeSplit::new(next.episodes.len(), 0.1, opts.seed);
+        let mut cfg = classifier(2);
+        cfg.fovea_wh = check_wh("NSC fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
+        if next.fovea_wh != data.fovea_wh {
+            return Err(config_error(
+                "next_data",
+                format!(
+                    "fovea {:?} differs from the subtask's {:?}",
+                    next.fovea_wh, data.fovea_wh
+                ),
+            ));
+        }
+        cfg.optim = with_lr(cfg.optim, NetworkKind::Nsc);
+        let (mut train, mut val) = both(&|_| Some(0));
+        let theirs = |eps: &[usize]| -> Vec<Item> {
+            next.indices(eps, |_| true)
+                .into_iter()
+                .map(|i| Item {
+                    source: 1,
+                    index: i,
+                    label: 1,
+                })
+                .collect()
+        };
+        train.extend(theirs(&next_split.train));
+        val.extend(theirs(&next_split.val));
+        planned.push(Planned {
+            name: "nsc".into(),
+            kind: NetworkKind::Nsc,
+            role: Role::Nsc,
+            plan: Plan::Classifier(ClassifierJob { cfg }),
+            image: ImageSource::Fovea,
+            train,
+            val,
+            max_len: 1,
+        });
+        nsc_next = Some(next);
+    }
+    if per_case && want(NetworkKind::Case) {
+        let mut cfg = classifier(3);
+        cfg.fovea_wh = check_wh("case classifier fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
+        cfg.optim = with_lr(cfg.optim, NetworkKind::Case);
+        let (train, val) = both(&|i| Some(data.episodes[data.samples[i].episode].case.index()));
+        planned.push(Planned {
+            name: "case".into(),
+            kind: NetworkKind::Case,
+            role: Role::Case,
+            plan: Plan::Classifier(ClassifierJob { cfg }),
+            image: ImageSource::Fovea,
+            train,
+            val,
+            max_len: 1,
+        });
+    }
+    if want(NetworkKind::Global) {
+        let mut cfg = opts.method.global_config(opts.preset);
+        let image = match cfg.vision {
+            gcda_policy::common::VisionConfig::Global(_) => ImageSource::Global,
+            gcda_policy::common::VisionConfig::Foveated(_) => ImageSource::Fovea,
+        };
+        let wh = match image {
+            ImageSource::Global => data.global_wh,
+            ImageSource::Fovea => data.fovea_wh,
+        };
+        cfg.image_wh = check_wh("global-action network image", cfg.image_wh, wh, adopt)?;
+        cfg.optim = with_lr(cfg.optim, NetworkKind::Global);
+        let (train, val) = both(&|i| (data.remaining(i) > 0).then_some(0));
+        let max_len = cfg.max_len;
+        planned.push(Planned {
+            name: "global".into(),
+            kind: NetworkKind::Global,
+            role: Role::Global,
+            plan: Plan::Global(GlobalJob {
+                cfg,
+                image,
+                norms: Arc::clone(&norms),
+            }),
+            image,
+            train,
+            val,
+            max_len,
+        });
+    }
+    if spec.has_local() && want(NetworkKind::Local) {
+        let groups: Vec<(String, Option<HardToReachCase>)> = if per_case {
+            cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
+        } else {
+            vec![("local".into(), None)]
+        };
+        for (name, case) in groups {
+            let keep = |i: usize| {
+                let s = &data.samples[i];
+                (data.remaining(i) > 0
+                    && s.label == ActionTypeLabel::Local
+                    && case.is_none_or(|c| data.episodes[s.episode].case == c))
+                .then_some(0)
+            };
+            let (train, val) = both(&keep);
+            match opts.method.local_config(opts.preset, spec.uses_force_torque) {
+                LocalNetConfig::Reactive(mut cfg) => {
+                    cfg.fovea_wh =
+                        check_wh("local-action network fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
+                    cfg.optim = with_lr(cfg.optim, NetworkKind::Local);
+                    planned.push(Planned {
+                        name: name.clone(),
+                        kind: NetworkKind::Local,
+                        role: Role::Local(case.unwrap_or(HardToReachCase::Normal)),
+                        plan: Plan::Local(LocalJob {
+                            cfg,
+                            norms: Arc::clone(&norms),
+                        }),
+                        image: ImageSource::Fovea,
+                        train,
+                        val,
+                        max_len: 1,
+                    });
+                }
+                LocalNetConfig::Trajectory(mut cfg) => {
+                    cfg.image_wh =
+                        check_wh("local-action network fovea", cfg.image_wh, data.fovea_wh, adopt)?;
+                    cfg.optim = with_lr(cfg.optim, NetworkKind::Local);
+                    let max_len = cfg.max_len;
+                    planned.push(Planned {
+                        name: name.clone(),
+                        kind: NetworkKind::Local,
+                        role: Role::Local(case.unwrap_or(HardToReachCase::Normal)),
+                        plan: Plan::Global(GlobalJob {
+                            cfg,
+                            image: ImageSource::Fovea,
+                            norms: Arc::clone(&norms),
+                        }),
+                        image: ImageSource::Fovea,
+                        train,
+                        val,
+                        max_len,
+                    });
+                }
+            }
+        }
+    }
+    if planned.is_empty() {
+        return Err(config_error(
+            "only",
+            format!(
+                "none of the requested networks belongs to `{}`",
+                opts.subtask.name()
+            ),
+        ));
+    }
+    planned.sort_by_key(|p| NetworkKind::ALL.iter().position(|k| *k == p.kind));
+
+    let config = TrainConfig {
+        task: opts.task.name().into(),
+        subtask: opts.subtask.name().into(),
+        preset: opts.preset,
+        method: opts.method,
+        networks: planned.iter().map(|p| p.name.clone()).collect(),
+        schedule,
+        val_fraction: 0.1,
+        augment,
+        next_data: opts.next_data.clone(),
+    };
+    let config_json = serde_json::to_value(&config).map_err(|e| config_error("config", e.to_string()))?;
+    let manifest = RunManifest {
+        gcda_version: env!("CARGO_PKG_VERSION").into(),
+        git_commit: crate::rundir::GIT_COMMIT.into(),
+        dataset: opts.data.clone(),
+        dataset_fingerprint: dataset_fingerprint(&opts.data)?,
+        seed: opts.seed,
+        config: config_json,
+    };
+    let run = if opts.resume {
+        RunDir::resume(&opts.out, &manifest)?
+    } else {
+        RunDir::create(&opts.out, &manifest)?
+    };
+    load_bar.finish_with_message(format!(
+        "{} episodes, {} frames ({} train / {} val episodes)",
+        data.episodes.len(),
+        data.samples.len(),
+        split.train.len(),
+        split.val.len()
+    ));
+    write_json(&run.path(gcda_policy::bundle::NORMALIZERS_FILE), &*norms)?;
+    let policy = PolicyManifest {
+        task: opts.task.name().into(),
+        subtask: opts.subtask,
+        method: opts.method,
+        networks: planned
+            .iter()
+            .map(|p| NetworkEntry {
+                name: p.name.clone(),
+                role: p.role,
+                architecture: match p.plan {
+                    Plan::Gaze(_) => Architecture::Gaze,
+                    Plan::Global(_) => Architecture::Global,
+                    Plan::Local(_) => Architecture::Local,
+                    Plan::Classifier(_) => Architecture::Classifier,
+                },
+                image: p.image,
+            })
+            .collect(),
+    };
+    write_json(&run.path(POLICY_FILE), &policy)?;
+    let mut metrics = match std::fs::read_to_string(run.path("metrics.csv")) {
+        Ok(text) if opts.resume => MetricsLog::from_csv(&run.path("metrics.csv"), &text)?,
+        _ => MetricsLog::default(),
+    };
+
+    let mut summaries = vec![];
+    let mut budget = opts.stop_after;
+    let mut complete = true;
+    for p in &planned {
+        let mut sources = vec![Arc::clone(&data)];
+        if p.kind == NetworkKind::Nsc
+            && let Some(next) = &nsc_next
+        {
+            sources.push(Arc::clone(next));
+        }
+        let optim = match &p.plan {
+            Plan::Gaze(j) => j.optim(),
+            Plan::Global(j) => j.optim(),
+            Plan::Local(j) => j.optim(),
+            Plan::Classifier(j) => j.optim(),
+        };
+        let loader = Arc::new(LoaderSpec {
+            sources,
+            norms: Arc::clone(&norms),
+            image: p.image,
+            batch_size: optim.batch_size,
+            augment,
+            max_len: p.max_len,
+        });
+        let fit_cfg = FitConfig {
+            decay: schedule.decay,
+            epochs: schedule.epochs(p.kind),
+            seed: opts.seed,
+            ahead: 4,
+            stop_after: budget,
+        };
+        let bar = multi.add(progress_bar(opts.progress));
+        let end = match &p.plan {
+            Plan::Gaze(j) => fit(
+                j,
+                &p.name,
+                &loader,
+                &p.train,
+                &p.val,
+                &run,
+                &mut metrics,
+                &fit_cfg,
+                &bar,
+            )?,
+            Plan::Global(j) => fit(
+                j,
+                &p.name,
+                &loader,
+                &p.train,
+                &p.val,
+                &run,
+                &mut metrics,
+                &fit_cfg,
+                &bar,
+            )?,
+            Plan::Local(j) => fit(
+                j,
+                &p.name,
+                &loader,
+                &p.train,
+                &p.val,
+                &run,
+                &mut metrics,
+                &fit_cfg,
+                &bar,
+            )?,
+            Plan::Classifier(j) => fit(
+                j,
+                &p.name,
+                &loader,
+                &p.train,
+                &p.val,
+                &run,
+                &mut metrics,
+                &fit_cfg,
+                &bar,
+            )?,
+        };
+        let (state, stopped) = match end {
+            FitEnd::Finished(s) => (s, false),
+            FitEnd::Stopped(s) => (s, true),
+        };
+        plot_network(&metrics, &run, &p.name)?;
+        if let Some(b) = budget.as_mut() {
+            *b = b.saturating_sub(state.epochs_done);
+        }
+        summaries.push(NetworkSummary {
+            name: p.name.clone(),
+            state,
+        });
+        if stopped {
+            complete = false;
+            break;
+        }
+    }
+    let summary = TrainSummary {
+        run: opts.out.clone(),
+        config,
+        train_episodes: split.train.len(),
+        val_episodes: split.val.len(),
+        networks: summaries,
+        complete,
+    };
+    write_json(&run.path("summary.json"), &summary)?;
+    write_atomic(&run.path("summary.md"), summary.to_markdown().as_bytes())?;
+    Ok(summary)
+}
+
+/// Checkpoint name of a case's local network.
+pub fn local_name(case: HardToReachCase) -> String {
+    match case {
+        HardToReachCase::Normal => "local".into(),
+        HardToReachCase::FromLeft => "local-from-left".into(),
+        HardToReachCase::FromRight => "local-from-right".into(),
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
+    let json = serde_json::to_vec_pretty(v).map_err(|e| TrainError::Invalid {
+        path: path.to_path_buf(),
+        field: "json".into(),
+        message: e.to_string(),
+    })?;
+    write_atomic(path, &json)
+}
+
+fn plot_network(metrics: &MetricsLog, run: &RunDir, name: &str) -> Result<()> {
+    let dir = run.path("curves");
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let mut names: Vec<&str> = metrics
+        .rows
+        .iter()
+        .filter(|r| r.network == name)
+        .map(|r| r.metric.as_str())
+        .collect();
+    names.sort_unstable();
+    names.dedup();
+    for m in names {
+        metrics.plot(name, m, &dir.join(format!("{name}_{m}.png")))?;
+    }
+    Ok(())
+}

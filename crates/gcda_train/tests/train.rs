@@ -1,0 +1,162 @@
+//! `gcda_train::train` end to end on a small GraspNeck dataset from the simulator: the run
+//! directory, determinism, resume after a stop, and the errors a user meets first.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
+use gcda_policy::Method;
+use gcda_policy::method::Preset;
+use gcda_train::{NetworkKind, Schedule, TrainError, TrainOptions, train};
+use gcda_types::{SubtaskId, TaskId, VisionPreset};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// 8 GraspNeck demonstrations from the simulator, collected once per test process.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    let (_, path) = DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("grasp-neck");
+        let preset = VisionPreset::SIM;
+        let mut writer = DatasetWriter::create_or_append(
+            &path,
+            DatasetConfig::from_preset(preset, ImageKind::Global, true),
+            WriterOptions::default(),
+        )
+        .unwrap();
+        let cfg = gcda_sim::CollectConfig::new(preset);
+        gcda_sim::collect_episodes_range(&cfg, TaskId::Banana, SubtaskId::GraspNeck, 0..8, 3, |ep| {
+            writer.append_episode(&ep).map(|_| ())
+        })
+        .unwrap();
+        writer.finish().unwrap();
+        (dir, path)
+    });
+    path
+}
+
+fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
+    TrainOptions {
+        data: dataset().to_path_buf(),
+        next_data: None,
+        task: TaskId::Banana,
+        subtask: SubtaskId::GraspNeck,
+        preset: Preset::Tiny,
+        method: Method::GcDa,
+        out: out.to_path_buf(),
+        only: Some(only.to_vec()),
+        resume: false,
+        seed: 7,
+        schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::GraspNeck).with_epochs(epochs)),
+        progress: false,
+        stop_after: None,
+    }
+}
+
+/// The tensors of a safetensors file: its header as JSON (burn writes the metadata map in hash
+/// order, so the bytes of two equal checkpoints may differ) and its data bytes.
+fn tensors(p: PathBuf) -> (serde_json::Value, Vec<u8>) {
+    let b = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
+    (serde_json::from_slice(&b[8..8 + n]).unwrap(), b[8 + n..].to_vec())
+}
+
+#[test]
+fn same_seed_same_weights_and_a_stopped_run_resumes_to_the_same_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let nets = [NetworkKind::Atc, NetworkKind::Local];
+    let a = train(&options(&tmp.path().join("a"), &nets, 3)).unwrap();
+    assert!(a.complete);
+    let names: Vec<&str> = a.networks.iter().map(|n| n.name.as_str()).collect();
+    assert_eq!(names, ["atc", "local"]);
+    for f in [
+        "manifest.json",
+        "metrics.csv",
+        "normalizers.json",
+        "summary.json",
+        "summary.md",
+    ] {
+        assert!(tmp.path().join("a").join(f).is_file(), "{f}");
+    }
+    for f in [
+        "best.safetensors",
+        "best.json",
+        "last.safetensors",
+        "last.optim.bpk",
+        "state.json",
+    ] {
+        assert!(tmp.path().join("a/models/local").join(f).is_file(), "{f}");
+    }
+    assert!(tmp.path().join("a/curves/atc_accuracy.png").is_file());
+    // The local network learns: its training loss falls over three epochs.
+    let csv = std::fs::read_to_string(tmp.path().join("a/metrics.csv")).unwrap();
+    let log = gcda_train::MetricsLog::from_csv(&tmp.path().join("a/metrics.csv"), &csv).unwrap();
+    let train_loss = log.series("local", "train", "loss");
+    assert_eq!(train_loss.len(), 3, "{train_loss:?}");
+    assert!(train_loss[2].1 < train_loss[0].1, "{train_loss:?}");
+    assert!(
+        a.best("atc", "accuracy")
+            .is_some_and(|v| (0.0..=1.0).contains(&v))
+    );
+
+    // Stop after 2 epochs (as a kill at an epoch boundary would), then resume.
+    let mut stopped = options(&tmp.path().join("b"), &nets, 3);
+    stopped.stop_after = Some(2);
+    let b1 = train(&stopped).unwrap();
+    assert!(!b1.complete);
+    let mut resumed = options(&tmp.path().join("b"), &nets, 3);
+    resumed.resume = true;
+    let b = train(&resumed).unwrap();
+    assert!(b.complete);
+
+    for net in ["atc", "local"] {
+        let wa = tensors(tmp.path().join(format!("a/models/{net}/last.safetensors")));
+        let wb = tensors(tmp.path().join(format!("b/models/{net}/last.safetensors")));
+        assert!(
+            wa == wb,
+            "{net}: resumed weights differ from the uninterrupted run"
+        );
+        assert_eq!(a.best(net, "loss"), b.best(net, "loss"), "{net}");
+    }
+    let csv_b = std::fs::read_to_string(tmp.path().join("b/metrics.csv")).unwrap();
+    assert_eq!(csv, csv_b, "metrics of the resumed run differ");
+}
+
+#[test]
+fn clear_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    // A subtask the data does not hold.
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.task = TaskId::PickCoin;
+    o.subtask = SubtaskId::PickCoin;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(e.contains("subtask_index") && e.contains("pick-coin"), "{e}");
+    // A subtask of another task.
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.subtask = SubtaskId::PickCoin;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(e.contains("not a subtask of task `banana`"), "{e}");
+    // The paper preset on sim-preset data names both sizes.
+    let mut o = options(&out, &[NetworkKind::Atc], 1);
+    o.preset = Preset::Paper;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(e.contains("320x180") && e.contains("128x72"), "{e}");
+    // A finished run is never overwritten; a resume with another config is refused.
+    train(&options(&out, &[NetworkKind::Gaze], 1)).unwrap();
+    let e = train(&options(&out, &[NetworkKind::Gaze], 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--resume"), "{e}");
+    let mut o = options(&out, &[NetworkKind::Gaze], 2);
+    o.resume = true;
+    let e = train(&o).unwrap_err();
+    assert!(
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        "{e}"
+    );
+    // A missing dataset names the path.
+    let mut o = options(&tmp.path().join("other"), &[NetworkKind::Gaze], 1);
+    o.data = tmp.path().join("nope");
+    let e = train(&o).unwrap_err().to_string();
+    assert!(e.contains("nope"), "{e}");
+}
