@@ -204,7 +204,7 @@ def main():
                 st, gz = torch.randn(b, 20), torch.randn(b, 4)
                 return lambda: net(x, st, gz, lens)
 
-            inf = float("nan")
+            inf = None
             if not args.train_only:
                 with torch.no_grad():
                     net.eval()
@@ -226,7 +226,7 @@ def main():
                                       train_b16_ms=tr, torch=torch.__version__, threads=torch.get_num_threads())),
                       flush=True)
             else:
-                print(f"torch {name} {net_name}: params {n_params} infer_b1 {inf:.2f} ms train_b16 {tr:.1f} ms",
+                print(f"torch {name} {net_name}: params {n_params} infer_b1 {inf if inf is None else round(inf, 2)} ms train_b16 {tr:.1f} ms",
                       flush=True)
 
 

@@ -44,6 +44,9 @@ pub struct ControllerConfig {
     /// simulated demonstrations are about half that).
     pub max_steps: usize,
     /// The effective arm's gripper state at or above which it counts as closed (0 open, 1 closed).
+    /// Default 0.9: demonstrators pre-shape the gripper half-closed (~0.4 in the simulator's
+    /// GraspNeck) during the approach, so a lower threshold ends the subtask on the pre-shape; 0.9 is
+    /// also where the simulator's scorer calls a gripper closed.
     pub gripper_closed_threshold: f32,
     /// Distance to a reactive global network's predicted goal at which a trajectory-end subtask
     /// counts as finished, metres (both arms).
@@ -61,7 +64,7 @@ impl ControllerConfig {
             preset,
             safety: SafetyConfig::default(),
             max_steps: 150,
-            gripper_closed_threshold: 0.5,
+            gripper_closed_threshold: 0.9,
             goal_reached_m: 0.01,
         }
     }

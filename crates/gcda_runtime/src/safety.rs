@@ -23,8 +23,10 @@ pub struct SafetyConfig {
     /// Per-arm workspace. Default: the simulator bench's reachable work volume above the table
     /// (table top z = 0; 1 cm below it is allowed so fingertips can slide under a thin coin).
     pub workspace: Bimanual<WorkspaceBox>,
-    /// Largest end-effector translation per 5 Hz tick, metres. Default 0.05 m (0.25 m/s), about
-    /// twice the fastest approach in the demonstrations.
+    /// Largest end-effector translation per 5 Hz tick, metres. Default 0.16 m (0.8 m/s, under the
+    /// UR5's 1 m/s tool speed): the simulator's demonstrations move up to 0.136 m in one tick during
+    /// the global approach (GraspNeck and PickCoin, measured over 280 episodes), and a lower limit
+    /// clipped every fast step of a planned trajectory, so the arm fell behind its plan.
     pub max_step_translation_m: f32,
     /// Largest change of each Euler angle per tick, radians. Default 0.3 rad (1.5 rad/s).
     pub max_step_rotation_rad: f32,
@@ -43,7 +45,7 @@ impl Default for SafetyConfig {
         };
         Self {
             workspace: Bimanual::new(arm, arm),
-            max_step_translation_m: 0.05,
+            max_step_translation_m: 0.16,
             max_step_rotation_rad: 0.3,
             gripper_range: [0.0, 1.0],
             max_consecutive_holds: 5,
@@ -293,7 +295,9 @@ mod tests {
 
     #[test]
     fn big_steps_are_limited_and_boxes_clamped() {
-        let f = SafetyFilter::new(SafetyConfig::default());
+        let config = SafetyConfig::default();
+        let limit = config.max_step_translation_m;
+        let f = SafetyFilter::new(config);
         let mut target = state_at(0.0);
         target.right.pose.position_m = [0.3, 0.1, 0.2]; // 0.3 m away
         target.right.pose.euler_rad[2] = 1.0;
@@ -303,9 +307,9 @@ mod tests {
         let Command::PoseTarget(out) = cmd else {
             panic!("kind changed")
         };
-        assert!((out.right.pose.position_m[0] - 0.05).abs() < 1e-5);
+        assert!((out.right.pose.position_m[0] - limit).abs() < 1e-5);
         assert!((out.right.pose.euler_rad[2] - 0.3).abs() < 1e-5);
-        assert!(out.left.pose.position_m[2] >= 0.2 - 0.05 - 1e-5);
+        assert!(out.left.pose.position_m[2] >= 0.2 - limit - 1e-5);
         assert_eq!(out.left.gripper, 1.0);
         let kinds: Vec<_> = ev
             .iter()

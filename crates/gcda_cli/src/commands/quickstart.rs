@@ -27,13 +27,13 @@ pub struct QuickstartArgs {
     #[arg(long, default_value = "runs/quickstart")]
     pub out: PathBuf,
     /// PickCoin demonstrations to collect.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 120)]
     pub episodes: usize,
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
     pub trials: usize,
     /// Epochs of the action networks (gaze gets 3/5 of them, the ATC 1/3, at least 1).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 12)]
     pub epochs: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
@@ -86,7 +86,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         deltas.score
     );
 
-    let models = args.out.join("models");
+    let models = args.out.join("train");
     let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
     schedule.action = args.epochs.max(1);
     schedule.gaze = (args.epochs * 3 / 5).max(1);
@@ -196,7 +196,10 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             .collect();
         let _ = writeln!(md, "| {} | {} | {} |", n.name, n.state.epochs_done, m.join(", "));
     }
-    let _ = writeln!(md, "\nCurves: `models/curves/`. Run: `models/summary.md`.\n");
+    let _ = writeln!(
+        md,
+        "\nCurves: `train/curves/`. Training summary: `train/summary.md`. Trials: `trials.json`.\n"
+    );
     for f in &files {
         let name = f
             .file_name()
