@@ -160,3 +160,72 @@ fn clear_errors() {
     let e = train(&o).unwrap_err().to_string();
     assert!(e.contains("nope"), "{e}");
 }
+
+/// Synthetic ReachRight (3 cases) and PeelRight datasets: the simulator has no Reach*/Peel* yet
+/// (issue 3), so the NSC, case-classifier and per-case local paths run on `gcda_data::synth`.
+fn synthetic(dir: &Path, subtask: SubtaskId, n: u64) -> PathBuf {
+    let path = dir.join(subtask.name());
+    let preset = VisionPreset::SIM;
+    let mut writer = DatasetWriter::create_or_append(
+        &path,
+        DatasetConfig::from_preset(preset, ImageKind::Global, true),
+        WriterOptions::default(),
+    )
+    .unwrap();
+    for i in 0..n {
+        let mut ep = gcda_data::synth::episode(i, 8, &gcda_data::synth::SynthConfig::default());
+        ep.meta.subtask = subtask;
+        ep.meta.case = gcda_types::HardToReachCase::ALL[(i % 3) as usize];
+        writer.append_episode(&ep).unwrap();
+    }
+    writer.finish().unwrap();
+    path
+}
+
+#[test]
+fn reach_right_trains_nsc_case_classifier_and_a_local_network_per_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let reach = synthetic(tmp.path(), SubtaskId::ReachRight, 12);
+    let peel = synthetic(tmp.path(), SubtaskId::PeelRight, 6);
+    let mut o = options(&tmp.path().join("run"), &NetworkKind::ALL, 1);
+    o.data = reach;
+    o.subtask = SubtaskId::ReachRight;
+    o.only = None;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(e.contains("next_data") && e.contains("--next-data"), "{e}");
+    o.next_data = Some(peel);
+    let s = train(&o).unwrap();
+    let names: Vec<&str> = s.networks.iter().map(|n| n.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "gaze",
+            "atc",
+            "nsc",
+            "case",
+            "global",
+            "local",
+            "local-from-left",
+            "local-from-right"
+        ]
+    );
+    // The NSC saw both subtasks: its training set is larger than the ATC's (ReachRight only).
+    let samples = |n: &str| {
+        s.networks
+            .iter()
+            .find(|x| x.name == n)
+            .unwrap()
+            .state
+            .train_samples
+    };
+    assert!(
+        samples("nsc") > samples("atc"),
+        "{} vs {}",
+        samples("nsc"),
+        samples("atc")
+    );
+    // The runtime loads it, per-case local networks and all.
+    let p =
+        gcda_policy::deploy::TrainedPolicy::load(&tmp.path().join("run"), &gcda_nn::cpu_device()).unwrap();
+    assert_eq!(p.manifest().networks.len(), 8);
+}
