@@ -134,7 +134,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         .context("loading the trained models")?;
     let t_trials = Instant::now();
     let trial_seed = args.seed.wrapping_add(1_000_003);
-    let trials = closed_loop_trials(task, &mut provider, preset, trial_seed, args.trials, true)?;
+    let trials = closed_loop_trials(task, &mut provider, preset, trial_seed, args.trials, true, None)?;
     let trials_s = t_trials.elapsed().as_secs_f64();
     let table = score_table(task, &trials);
     print!("{table}");

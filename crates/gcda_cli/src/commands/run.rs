@@ -43,6 +43,10 @@ pub struct RunArgs {
     /// Write the trial results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write every tick of every trial (gaze, action type, latch, plans, predicted goal, command,
+    /// safety events, status) as `trial_NNN.json` into this directory, for failure analysis.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
 }
 
 /// One subtask of one trial.
@@ -56,6 +60,8 @@ pub struct SubtaskScore {
     pub status: Status,
     /// Ticks at 5 Hz.
     pub ticks: usize,
+    /// The robot's state when the subtask ended.
+    pub final_state: gcda_types::BimanualState,
 }
 
 /// One closed-loop trial.
@@ -91,7 +97,11 @@ pub fn closed_loop_trials(
     seed: u64,
     trials: usize,
     progress: bool,
+    trace: Option<&std::path::Path>,
 ) -> anyhow::Result<Vec<Trial>> {
+    if let Some(dir) = trace {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let have = provider.subtasks();
     let subtasks: Vec<SubtaskId> = task
         .spec()
@@ -138,6 +148,7 @@ pub fn closed_loop_trials(
                 score: gcda_sim::score(r.subtask, &sim.borrow().world),
                 status: r.status.clone(),
                 ticks: r.ticks,
+                final_state: sim.borrow().world.state(),
             });
         });
         let safety_events = run
@@ -147,6 +158,12 @@ pub fn closed_loop_trials(
             .sum();
         if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == subtasks.len() {
             successes += 1;
+        }
+        if let Some(dir) = trace {
+            let file = dir.join(format!("trial_{i:03}.json"));
+            let json = serde_json::json!({ "seed": s, "subtasks": &scores, "ticks": &run.ticks });
+            std::fs::write(&file, serde_json::to_vec_pretty(&json)?)
+                .with_context(|| format!("writing {}", file.display()))?;
         }
         bar.inc(1);
         bar.set_message(format!("{successes}/{} succeeded", i + 1));
@@ -200,6 +217,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         args.seed,
         args.trials,
         true,
+        args.trace.as_deref(),
     )?;
     for t in &trials {
         let parts: Vec<String> = t
