@@ -3,6 +3,7 @@
 //! commands both ways.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use gcda_cli::commands::run::{TrialOptions, closed_loop_trials};
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_policy::Method;
 use gcda_policy::deploy::TrainedProvider;
@@ -65,7 +66,12 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     let device = gcda_nn::cpu_device();
     let mut provider = TrainedProvider::load(std::slice::from_ref(&run), &device).unwrap();
     let subtasks = vec![SubtaskId::PickCoin];
-    let config = ControllerConfig::for_preset(VisionPreset::SIM);
+    // Networks trained for one epoch wander; 40 ticks show the equality without wandering into
+    // poses the arm cannot hold.
+    let config = ControllerConfig {
+        max_steps: 40,
+        ..ControllerConfig::for_preset(VisionPreset::SIM)
+    };
     let mut ctl = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
     let mut sim = robot(42);
     let local = run_task(
@@ -129,6 +135,40 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     let (sa, sb) = (sim2.world.state().encode(), sim.world.state().encode());
     for (x, y) in sa.iter().zip(&sb) {
         assert!((x - y).abs() < 1e-5, "{sa:?} vs {sb:?}");
+    }
+
+    // `gcda run --record`: the same kind of trial, written as a dataset that reads back.
+    let rec = tmp.path().join("rollouts");
+    let trials = closed_loop_trials(
+        TaskId::PickCoin,
+        &mut provider,
+        &TrialOptions {
+            preset: VisionPreset::SIM,
+            seed: 5,
+            trials: 2,
+            progress: false,
+            trace: None,
+            record: Some(&rec),
+            max_steps: 40,
+        },
+    )
+    .unwrap();
+    gcda_data::validate(&rec).unwrap();
+    let ds = gcda_data::Dataset::open(&rec).unwrap();
+    assert_eq!(ds.num_episodes(), 2, "one episode per subtask per trial");
+    for (e, trial) in trials.iter().enumerate() {
+        let ep = ds.read_episode(e).unwrap();
+        assert_eq!(ep.meta.subtask, SubtaskId::PickCoin);
+        assert_eq!(ep.meta.seed, Some(trial.seed));
+        // Every tick's observation plus the final state as the goal frame.
+        assert_eq!(ep.frames.len(), trial.subtasks[0].ticks + 1);
+        let start = robot(trial.seed).world.state();
+        assert_eq!(ep.frames[0].state, start, "starts in the trial's start state");
+        assert_eq!(ep.meta.goal_frame, ep.frames.len() - 1);
+        let a = ep.frames[0].action.encode();
+        let d = gcda_types::Action::between(&ep.frames[0].state, &ep.frames[1].state).encode();
+        assert_eq!(a, d, "actions are the executed s_(t+1) - s_t");
+        assert!(ep.frames.iter().all(|f| f.fovea.is_some()));
     }
 }
 

@@ -8,7 +8,8 @@
 //! [`SafetyFilter`].
 //!
 //! How a subtask ends ([`EndCondition`], paper "Transition between subtasks"): trajectory end for
-//! Global and Peel* subtasks, gripper closed for GraspNeck (and PickCoin), the NSC for Reach*.
+//! Global and Peel* subtasks, gripper closed for GraspNeck, gripper closed and lifted for PickCoin,
+//! the NSC for Reach*.
 //!
 //! Choices where the paper is silent, and why:
 //! - A trajectory that runs out while a G->L subtask is still global is re-planned from the current
@@ -51,6 +52,16 @@ pub struct ControllerConfig {
     /// Distance to a reactive global network's predicted goal at which a trajectory-end subtask
     /// counts as finished, metres (both arms).
     pub goal_reached_m: f32,
+    /// Rise of the effective hand since its gripper closed that ends a
+    /// [`EndCondition::GripperClosedAndLifted`] subtask, metres. Default 0.03: the simulator's
+    /// PickCoin demonstrations lift 4.5-7.5 cm after the grip settles, and its scorer wants the
+    /// object more than 2 cm above the table.
+    #[serde(default = "default_lifted_m")]
+    pub lifted_m: f32,
+}
+
+fn default_lifted_m() -> f32 {
+    0.03
 }
 
 fn default_preset() -> VisionPreset {
@@ -66,6 +77,7 @@ impl ControllerConfig {
             max_steps: 150,
             gripper_closed_threshold: 0.9,
             goal_reached_m: 0.01,
+            lifted_m: default_lifted_m(),
         }
     }
 }
@@ -78,6 +90,8 @@ pub enum EndReason {
     TrajectoryEnd,
     /// The effective gripper closed.
     GripperClosed,
+    /// The effective gripper closed and the hand rose with it.
+    Lifted,
     /// The next-step classifier fired.
     NextStep,
     /// A reactive global network reached its predicted goal.
@@ -161,6 +175,8 @@ pub struct SubtaskController {
     goal: Option<BimanualState>,
     step: usize,
     consecutive_holds: usize,
+    /// Height of the effective hand when its gripper closed (for `GripperClosedAndLifted`).
+    closed_at_z: Option<f32>,
     status: Status,
 }
 
@@ -177,6 +193,7 @@ impl SubtaskController {
             goal: None,
             step: 0,
             consecutive_holds: 0,
+            closed_at_z: None,
             status: Status::Running,
         }
     }
@@ -267,6 +284,21 @@ impl SubtaskController {
                 reason: EndReason::GripperClosed,
             };
             return Ok(None);
+        }
+        if self.spec.end == EndCondition::GripperClosedAndLifted {
+            if self.gripper_closed(&obs.state) {
+                let arm = self.spec.effective_arm.unwrap_or(ArmSide::Right);
+                let z = obs.state.get(arm).pose.position_m[2];
+                let z0 = *self.closed_at_z.get_or_insert(z);
+                if z - z0 >= self.config.lifted_m {
+                    self.status = Status::Done {
+                        reason: EndReason::Lifted,
+                    };
+                    return Ok(None);
+                }
+            } else {
+                self.closed_at_z = None;
+            }
         }
         let preset = self.config.preset;
         let global = global_view(&obs.raw_images, &preset);

@@ -122,6 +122,8 @@ pub struct Scripted {
     pub local_nan: bool,
     /// L->G: global once the gripper is closed.
     pub local_first: bool,
+    /// Local steps raise the hand by this much per tick once the gripper is closed (a pick).
+    pub lift_per_tick_m: f32,
     /// The robot's last observed state.
     pub seen: Seen,
 }
@@ -137,6 +139,7 @@ impl Scripted {
             global_calls: 0,
             local_nan: false,
             local_first: false,
+            lift_per_tick_m: 0.0,
         }
     }
     fn dist(&self, s: &BimanualState) -> f32 {
@@ -228,6 +231,9 @@ impl SubtaskPolicy for Scripted {
         a.right.delta_position_m[0] = d.clamp(-0.01, 0.01);
         if d.abs() < 0.003 || self.local_first {
             a.right.delta_gripper = 1.0 - input.state.right.gripper;
+        }
+        if input.state.right.gripper >= 0.99 {
+            a.right.delta_position_m[2] = self.lift_per_tick_m;
         }
         Ok(PolicyOutput::Step {
             goal: Some(self.goal(input.state)),

@@ -51,6 +51,30 @@ fn grasp_neck_goes_global_then_local_and_ends_when_the_gripper_closes() {
 }
 
 #[test]
+fn pick_coin_ends_only_after_the_closed_gripper_has_lifted() {
+    // Closing alone is not the end of a pick: a policy that never lifts times out.
+    let mut robot = PointRobot::new(-0.2);
+    let mut policy = Scripted::new(0.1, &robot.seen);
+    let out = run(SubtaskId::PickCoin, &mut robot, &mut policy);
+    assert_eq!(out.status, Status::TimedOut);
+    assert!(robot.state.right.gripper >= 0.99);
+
+    let mut robot = PointRobot::new(-0.2);
+    let z0 = robot.state.right.pose.position_m[2];
+    let mut policy = Scripted::new(0.1, &robot.seen);
+    policy.lift_per_tick_m = 0.01;
+    let out = run(SubtaskId::PickCoin, &mut robot, &mut policy);
+    assert_eq!(
+        out.status,
+        Status::Done {
+            reason: EndReason::Lifted
+        }
+    );
+    let rise = robot.state.right.pose.position_m[2] - z0;
+    assert!((0.03..0.045).contains(&rise), "rose {rise} m");
+}
+
+#[test]
 fn reach_right_ends_on_the_next_step_classifier() {
     let mut robot = PointRobot::new(-0.1);
     let mut policy = Scripted::new(0.05, &robot.seen);

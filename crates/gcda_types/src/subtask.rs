@@ -46,6 +46,10 @@ pub enum EndCondition {
     TrajectoryEnd,
     /// The subtask ends when the effective gripper is closed (GraspNeck -> PeelNeck).
     GripperClosed,
+    /// The effective gripper has closed and the hand has since risen by the controller's
+    /// `lifted_m` with it still closed (PickCoin: a pick is a grasp and a lift; ending at the
+    /// closure, as GraspNeck does, would score every trial before the lift the demonstrations show).
+    GripperClosedAndLifted,
     /// The next-step classifier says the next subtask's images are showing (Reach* -> Peel*).
     NextStepClassifier,
     /// The hand-crafted behaviour has finished (Push*).
@@ -303,10 +307,11 @@ impl SubtaskId {
                 SubtaskId::Reposition => (8, N::Global, false, false, B::None, E::TrajectoryEnd, Some(ArmSide::Left), true, false, false),
                 SubtaskId::ReachLeft => (9, N::GlobalToLocal, true, true, B::EndEffectorInFovea, E::NextStepClassifier, Some(ArmSide::Right), true, true, false),
                 SubtaskId::PeelLeft => (10, N::LocalToGlobal, true, false, B::GripperClosed, E::TrajectoryEnd, Some(ArmSide::Right), false, false, true),
-                // PickCoin (G->L): the paper gives no transition rule; it is the whole task, so it
-                // ends when the gripper has closed on the coin and the executor's success detector
-                // then judges the lift. Boundary: end-effector in the fovea, as GraspNeck.
-                SubtaskId::PickCoin => (1, N::GlobalToLocal, true, false, B::EndEffectorInFovea, E::GripperClosed, Some(ArmSide::Right), true, false, false),
+                // PickCoin (G->L): the paper gives no transition rule; it is the whole task. The
+                // demonstrations close the gripper and lift, so it ends once the gripper is closed
+                // and the hand has risen with it (the scorer then checks that the coin came along).
+                // Boundary: end-effector in the fovea, as GraspNeck.
+                SubtaskId::PickCoin => (1, N::GlobalToLocal, true, false, B::EndEffectorInFovea, E::GripperClosedAndLifted, Some(ArmSide::Right), true, false, false),
                 // SupportRight/SupportLeft (G->L) end on a local action without closing a gripper,
                 // so, like Reach*, an NSC detects the hand-over (paper: "the transition ... requires
                 // additional classifiers" when a subtask ends with a reactive action).

@@ -3,10 +3,12 @@
 pub mod bench;
 pub mod dataset;
 pub mod quickstart;
+pub mod rollout;
 pub mod run;
 pub mod serve;
 pub mod sim;
 pub mod tasks;
+pub mod trace_plot;
 pub mod train;
 
 use crate::cli::Command;

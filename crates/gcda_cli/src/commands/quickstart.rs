@@ -6,13 +6,14 @@
 //! (gaze, global, local, ATC), run closed-loop trials of Algorithm 1 with them, and write
 //! `report.md` with the score table. Every stage resumes: run it again after a kill.
 
-use crate::commands::run::{closed_loop_trials, score_table};
+use crate::commands::run::{TrialOptions, closed_loop_trials, score_table};
 use crate::commands::sim::{ReplayMode, collect, render_scene, replay};
 use anyhow::Context;
 use clap::Args;
 use gcda_policy::Method;
 use gcda_policy::deploy::TrainedProvider;
 use gcda_policy::method::Preset;
+use gcda_runtime::ControllerConfig;
 use gcda_train::{Schedule, TrainOptions};
 use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::fmt::Write as _;
@@ -134,7 +135,20 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         .context("loading the trained models")?;
     let t_trials = Instant::now();
     let trial_seed = args.seed.wrapping_add(1_000_003);
-    let trials = closed_loop_trials(task, &mut provider, preset, trial_seed, args.trials, true, None)?;
+    let traces = args.out.join("traces");
+    let trials = closed_loop_trials(
+        task,
+        &mut provider,
+        &TrialOptions {
+            preset,
+            seed: trial_seed,
+            trials: args.trials,
+            progress: true,
+            trace: Some(&traces),
+            record: None,
+            max_steps: ControllerConfig::for_preset(preset).max_steps,
+        },
+    )?;
     let trials_s = t_trials.elapsed().as_secs_f64();
     let table = score_table(task, &trials);
     print!("{table}");
@@ -198,8 +212,14 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     }
     let _ = writeln!(
         md,
-        "\nCurves: `train/curves/`. Training summary: `train/summary.md`. Trials: `trials.json`.\n"
+        "\nCurves: `train/curves/`. Training summary: `train/summary.md`. Trials: `trials.json`; every tick of each trial in `traces/trial_NNN.json`.\n"
     );
+    if !trials.is_empty() {
+        let _ = writeln!(
+            md,
+            "The first trial: the hand's offset from the coin per axis (shaded: local actions; dots: the predicted goal) and the gripper.\n\n![trial 0](traces/trial_000.svg)\n"
+        );
+    }
     for f in &files {
         let name = f
             .file_name()

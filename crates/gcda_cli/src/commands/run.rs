@@ -1,8 +1,11 @@
 //! `gcda run --sim`: Algorithm 1 with trained networks on the built-in simulator, scored by the
 //! simulator's scorer (the paper's appendix criteria), one line per trial and a score table.
 
+use super::rollout::rollout_episodes;
+use super::trace_plot::{TracePoint, write_trace_svg};
 use anyhow::{Context, bail};
 use clap::Args;
+use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_policy::deploy::TrainedProvider;
 use gcda_runtime::{ControllerConfig, PushConfig, Status, TaskController, run_task};
 use gcda_sim::{CollectConfig, SimRobot};
@@ -44,9 +47,37 @@ pub struct RunArgs {
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Write every tick of every trial (gaze, action type, latch, plans, predicted goal, command,
-    /// safety events, status) as `trial_NNN.json` into this directory, for failure analysis.
+    /// safety events, status, the hand and its target) as `trial_NNN.json` and a plot of the
+    /// hand's approach as `trial_NNN.svg` into this directory, for failure analysis.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Record the rollouts as a LeRobot v3.0 dataset here (one episode per subtask per trial:
+    /// global image, fovea at the predicted gaze, state, action, ATC action type), to view with
+    /// `gcda dataset view` or compare with the demonstrations. Appends to an existing recording.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Give up on a subtask after this many ticks (5 Hz).
+    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps)]
+    pub max_steps: usize,
+}
+
+/// What [`closed_loop_trials`] runs and writes besides its result.
+#[derive(Debug, Clone, Copy)]
+pub struct TrialOptions<'a> {
+    /// Camera preset of the simulator.
+    pub preset: VisionPreset,
+    /// Seed of the first trial's scene.
+    pub seed: u64,
+    /// Number of trials.
+    pub trials: usize,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// Directory for per-trial tick traces (`trial_NNN.json`).
+    pub trace: Option<&'a std::path::Path>,
+    /// Dataset directory to record the rollouts into.
+    pub record: Option<&'a std::path::Path>,
+    /// Ticks after which a subtask times out.
+    pub max_steps: usize,
 }
 
 /// One subtask of one trial.
@@ -77,15 +108,42 @@ pub struct Trial {
     pub safety_events: usize,
 }
 
-/// The simulator shared between the control loop and the scorer.
-struct Shared(Rc<RefCell<SimRobot>>);
+/// The simulator shared between the control loop and the scorer; keeps the observations when
+/// the rollout is recorded.
+struct Shared {
+    sim: Rc<RefCell<SimRobot>>,
+    log: Option<Vec<Observation>>,
+    /// Per observation: the state and the task's target point (for the trace plot).
+    seen: Vec<(gcda_types::BimanualState, Option<[f32; 3]>)>,
+}
+
+/// The point the effective hand must reach, from the simulator's scene (for failure analysis only;
+/// the policy never sees it): the thin object's centre, or the middle of the banana's neck.
+fn target_point(world: &gcda_sim::World) -> Option<[f32; 3]> {
+    if let Some(thin) = world.scene.thin {
+        return world
+            .physics
+            .bodies
+            .get(thin.body)
+            .map(|b| b.translation().to_array());
+    }
+    let banana = world.scene.banana.as_ref()?;
+    let (tip, axis) = banana.neck_in_world(&world.physics)?;
+    Some((tip - axis * (0.5 * banana.neck_length_m)).to_array())
+}
 
 impl Robot for Shared {
     fn observe(&mut self) -> Result<Observation, RobotError> {
-        self.0.borrow_mut().observe()
+        let obs = self.sim.borrow_mut().observe()?;
+        self.seen
+            .push((obs.state, target_point(&self.sim.borrow().world)));
+        if let Some(log) = &mut self.log {
+            log.push(obs.clone());
+        }
+        Ok(obs)
     }
     fn command(&mut self, command: &Command) -> Result<(), RobotError> {
-        self.0.borrow_mut().command(command)
+        self.sim.borrow_mut().command(command)
     }
 }
 
@@ -93,12 +151,28 @@ impl Robot for Shared {
 pub fn closed_loop_trials(
     task: TaskId,
     provider: &mut TrainedProvider,
-    preset: VisionPreset,
-    seed: u64,
-    trials: usize,
-    progress: bool,
-    trace: Option<&std::path::Path>,
+    options: &TrialOptions<'_>,
 ) -> anyhow::Result<Vec<Trial>> {
+    let TrialOptions {
+        preset,
+        seed,
+        trials,
+        progress,
+        trace,
+        record,
+        max_steps,
+    } = *options;
+    let mut writer = match record {
+        Some(dir) => Some(
+            DatasetWriter::create_or_append(
+                dir,
+                DatasetConfig::from_preset(preset, ImageKind::Global, true),
+                WriterOptions::default(),
+            )
+            .with_context(|| format!("opening {} to record the rollouts", dir.display()))?,
+        ),
+        None => None,
+    };
     if let Some(dir) = trace {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -133,12 +207,16 @@ pub fn closed_loop_trials(
         let world = gcda_sim::start_world(task, first, s, &cfg)
             .with_context(|| format!("setting up trial {i} (seed {s})"))?;
         let sim = Rc::new(RefCell::new(SimRobot::new(world)));
-        let mut robot = Shared(Rc::clone(&sim));
-        let mut controller = TaskController::with_subtasks(
-            subtasks.clone(),
-            ControllerConfig::for_preset(preset),
-            PushConfig::default(),
-        );
+        let mut robot = Shared {
+            sim: Rc::clone(&sim),
+            log: writer.is_some().then(Vec::new),
+            seen: Vec::new(),
+        };
+        let config = ControllerConfig {
+            max_steps,
+            ..ControllerConfig::for_preset(preset)
+        };
+        let mut controller = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
         let mut clock = ManualClock::default();
         let _ = clock.now();
         let mut scores = vec![];
@@ -159,11 +237,36 @@ pub fn closed_loop_trials(
         if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == subtasks.len() {
             successes += 1;
         }
+        if let (Some(writer), Some(log)) = (writer.as_mut(), robot.log.take()) {
+            // The state after the last command: the goal frame of the last subtask.
+            let after = sim.borrow_mut().observe().ok();
+            for ep in rollout_episodes(task, &preset, s, &log, &run.ticks, after.as_ref()) {
+                writer
+                    .append_episode(&ep)
+                    .with_context(|| format!("recording trial {i} (seed {s})"))?;
+            }
+        }
         if let Some(dir) = trace {
+            let points = trace_points(&robot.seen, &run.ticks);
             let file = dir.join(format!("trial_{i:03}.json"));
-            let json = serde_json::json!({ "seed": s, "subtasks": &scores, "ticks": &run.ticks });
+            let json = serde_json::json!({
+                "seed": s, "subtasks": &scores, "points": &points, "ticks": &run.ticks,
+            });
             std::fs::write(&file, serde_json::to_vec_pretty(&json)?)
                 .with_context(|| format!("writing {}", file.display()))?;
+            let svg = dir.join(format!("trial_{i:03}.svg"));
+            let result: Vec<String> = scores
+                .iter()
+                .map(|x| format!("{} {:.1}", x.subtask.name(), x.score))
+                .collect();
+            let title = format!("trial {i} (seed {s}): {}", result.join(", "));
+            write_trace_svg(
+                &svg,
+                &title,
+                &points,
+                ControllerConfig::for_preset(preset).gripper_closed_threshold,
+            )
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", svg.display()))?;
         }
         bar.inc(1);
         bar.set_message(format!("{successes}/{} succeeded", i + 1));
@@ -175,7 +278,36 @@ pub fn closed_loop_trials(
         });
     }
     bar.finish_and_clear();
+    if let Some(w) = writer {
+        w.finish().context("finishing the rollout recording")?;
+    }
     Ok(out)
+}
+
+/// The plotted facts of each tick: the effective arm's hand, gripper, target and predicted goal.
+fn trace_points(
+    seen: &[(gcda_types::BimanualState, Option<[f32; 3]>)],
+    ticks: &[gcda_runtime::TaskTick],
+) -> Vec<TracePoint> {
+    seen.iter()
+        .zip(ticks)
+        .map(|((state, target), tick)| {
+            let arm = tick
+                .subtask
+                .and_then(|s| s.spec().effective_arm)
+                .unwrap_or(gcda_types::ArmSide::Right);
+            let report = tick.report.as_ref();
+            TracePoint {
+                hand_m: state.get(arm).pose.position_m,
+                gripper: state.get(arm).gripper,
+                target_m: *target,
+                goal_m: report
+                    .and_then(|r| r.predicted_goal)
+                    .map(|g| g.get(arm).pose.position_m),
+                action_type: report.map(|r| r.action_type),
+            }
+        })
+        .collect()
 }
 
 /// A markdown table of the trials: per subtask the mean score and success rate.
@@ -213,11 +345,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let trials = closed_loop_trials(
         args.task,
         &mut provider,
-        args.preset.preset(),
-        args.seed,
-        args.trials,
-        true,
-        args.trace.as_deref(),
+        &TrialOptions {
+            preset: args.preset.preset(),
+            seed: args.seed,
+            trials: args.trials,
+            progress: true,
+            trace: args.trace.as_deref(),
+            record: args.record.as_deref(),
+            max_steps: args.max_steps,
+        },
     )?;
     for t in &trials {
         let parts: Vec<String> = t
@@ -244,6 +380,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!("\n{}", score_table(args.task, &trials));
+    if let Some(dir) = &args.record {
+        println!(
+            "rollouts recorded in {} (`gcda dataset view {}`)",
+            dir.display(),
+            dir.display()
+        );
+    }
     if let Some(path) = &args.json {
         let json = serde_json::to_vec_pretty(&trials)?;
         std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
