@@ -118,3 +118,45 @@ fn missing_dataset_is_a_clear_error() {
     assert!(!o.status.success());
     assert!(text(&o).contains("nope"), "{}", text(&o));
 }
+
+#[test]
+fn reach_right_collects_normal_and_hard_to_reach_episodes_into_one_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("reach");
+    let out_s = out.to_str().unwrap();
+    let base = [
+        "sim",
+        "collect",
+        "--task",
+        "banana",
+        "--subtask",
+        "reach-right",
+        "--seed",
+        "3",
+        "--out",
+        out_s,
+    ];
+    let o = gcda(&[&base[..], &["--episodes", "1"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let o = gcda(
+        &[&base[..], &["--episodes", "2", "--case", "from-left"]].concat(),
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("2 episodes (1 new)"), "{}", text(&o));
+    let ds = gcda_data::Dataset::open(&out).unwrap();
+    let cases: Vec<_> = (0..2).map(|e| ds.episode_meta(e).unwrap().case).collect();
+    assert_eq!(
+        cases,
+        [
+            gcda_types::HardToReachCase::Normal,
+            gcda_types::HardToReachCase::FromLeft
+        ]
+    );
+    let o = gcda(
+        &[&base[..], &["--episodes", "3", "--case", "sideways"]].concat(),
+        dir.path(),
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("from-right"), "{}", text(&o));
+}

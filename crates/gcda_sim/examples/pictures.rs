@@ -1,11 +1,12 @@
-//! Writes the README pictures: for a PickCoin, a GraspNeck and a SupportLeft demonstration, the raw stereo
-//! image with the gaze (green cross) and the foveated window (yellow box) at the first local
-//! step, and the model's inputs there (left global image and left foveated window, `sim`
-//! preset).
+//! Writes the README pictures: for a PickCoin, a GraspNeck, a SupportLeft, a ReachRight and a
+//! PeelRight demonstration, the raw stereo image with the gaze (green cross) and the foveated
+//! window (yellow box) at the first local step (ReachRight: the upper fingertip in the fovea), and
+//! the model's inputs there (left global image and left foveated window, `sim` preset). PeelRight
+//! is pictured at its end (the strip pulled off, the pale pulp exposed).
 //!
-//! `cargo run --release -p gcda_sim --example pictures -- crates/gcda_sim/docs`
+//! `cargo run --release -p gcda_sim --example pictures -- crates/gcda_sim/docs [name-filter]`
 
-use gcda_sim::collect::{CollectConfig, end_effector_in_fovea};
+use gcda_sim::collect::{CollectConfig, point_in_fovea};
 use gcda_sim::gaze::EyeTracker;
 use gcda_sim::render::{RenderOptions, render_fovea, render_global, render_picture, side_by_side, write_png};
 use gcda_sim::tasks;
@@ -13,21 +14,29 @@ use gcda_types::{Bimanual, SubtaskId, TaskId, VisionPreset};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "docs".into()));
+    let filter = std::env::args().nth(2).unwrap_or_default();
     std::fs::create_dir_all(&out)?;
     for (task, sub, name, seed) in [
         (TaskId::PickCoin, SubtaskId::PickCoin, "pick_coin", 3u64),
         (TaskId::Banana, SubtaskId::GraspNeck, "grasp_neck", 4),
         (TaskId::MoveBowl, SubtaskId::SupportLeft, "support_left", 5),
+        (TaskId::Banana, SubtaskId::ReachRight, "reach_right", 6),
+        (TaskId::Banana, SubtaskId::PeelRight, "peel_right", 6),
     ] {
+        if !name.contains(filter.as_str()) {
+            continue;
+        }
         for preset in [VisionPreset::PAPER, VisionPreset::SIM] {
             let cfg = CollectConfig::new(preset);
             let mut setup = tasks::setup(task, sub, seed, &cfg.task)?;
             let mut eye = EyeTracker::new(cfg.eye, seed);
             let opts = RenderOptions::default();
+            let at_end = sub == SubtaskId::PeelRight;
             for _ in 0..cfg.task.max_ticks {
                 let cmd = setup.expert.step(&setup.world);
                 let gaze = eye.sample(&setup.world.rig, cmd.look_at_m);
-                if end_effector_in_fovea(&setup.world, setup.effective_arm, &gaze, &preset) || cmd.done {
+                let local = point_in_fovea(&setup.world, setup.effective_point(), &gaze, &preset);
+                if (local && !at_end) || cmd.done {
                     let w = &setup.world;
                     if preset.name == "paper" {
                         let pic = render_picture(&w.physics, &w.rig, &preset, &gaze, &opts);

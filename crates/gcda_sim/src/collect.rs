@@ -6,7 +6,8 @@
 //! right-wrist F/T and the geometric global/local label. Labels follow the paper's criteria
 //! (Appendix "Boundaries between global/local actions"): for GraspNeck, Reach* and PickCoin a
 //! step is local once the effective end-effector's tool-centre point, projected into the left
-//! eye, lies inside the left foveated window; the switch happens once (as the paper enforces by
+//! eye, lies inside the left foveated window (ReachRight: the upper fingertip, the paper's
+//! effective end-effector); the switch happens once (as the paper enforces by
 //! re-annotation), so every step after the first local one is local. Episode `i` of a
 //! collection uses the seed `splitmix64(seed + i)`, so the same seed gives identical episodes.
 
@@ -17,8 +18,8 @@ use crate::tasks::{self, TaskConfig};
 use crate::world::World;
 use gcda_data::{Episode, EpisodeMeta, Frame};
 use gcda_types::{
-    Action, ActionTypeLabel, AnnotationProvenance, ArmSide, BoundaryCriterion, Gaze, HardToReachCase,
-    RgbImage, StereoImage, SubtaskId, TaskId, VisionPreset,
+    Action, ActionTypeLabel, AnnotationProvenance, ArmSide, BoundaryCriterion, Gaze, RgbImage, StereoImage,
+    SubtaskId, TaskId, VisionPreset,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -90,7 +91,17 @@ pub fn episode_seed(seed: u64, index: usize) -> u64 {
 
 /// Whether the tool-centre point of `side` projects inside the left eye's foveated window.
 pub fn end_effector_in_fovea(world: &World, side: ArmSide, gaze: &Gaze, preset: &VisionPreset) -> bool {
-    let p = world.tool_iso(side).translation;
+    point_in_fovea(world, world.tool_iso(side).translation, gaze, preset)
+}
+
+/// Whether the world point `p` (e.g. an effective fingertip) projects inside the left eye's
+/// foveated window.
+pub fn point_in_fovea(
+    world: &World,
+    p: rapier3d::prelude::Vector,
+    gaze: &Gaze,
+    preset: &VisionPreset,
+) -> bool {
     let Some(uv) = world.rig.eyes.left.project(p) else {
         return false;
     };
@@ -147,6 +158,11 @@ pub fn run_episode(
     let mut flags = Vec::new();
     let world = &mut setup.world;
     for t in 0..=cfg.task.max_ticks {
+        // The effective end-effector: a fingertip (ReachRight's upper finger) or the TCP.
+        let effective_point = match setup.effective_finger {
+            Some(k) => world.fingertip_m(setup.effective_arm, k),
+            None => world.tool_iso(setup.effective_arm).translation,
+        };
         let cmd = setup.expert.step(world);
         let gaze = eye.sample(&world.rig, cmd.look_at_m);
         let (images, fovea) = if cfg.images {
@@ -164,9 +180,7 @@ pub fn run_episode(
             (empty_stereo(), None)
         };
         flags.push(match spec.boundary {
-            BoundaryCriterion::EndEffectorInFovea => {
-                end_effector_in_fovea(world, setup.effective_arm, &gaze, &preset)
-            }
+            BoundaryCriterion::EndEffectorInFovea => point_in_fovea(world, effective_point, &gaze, &preset),
             BoundaryCriterion::GripperClosed => world.state().get(setup.effective_arm).gripper >= 0.9,
             _ => false,
         });
@@ -208,7 +222,7 @@ pub fn run_episode(
         subtask,
         goal_frame,
         annotation: AnnotationProvenance::Geometric,
-        case: HardToReachCase::Normal,
+        case: setup.case,
         seed: Some(seed),
     };
     Ok(EpisodeOutcome {

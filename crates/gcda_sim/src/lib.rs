@@ -10,6 +10,7 @@
 //! - [`camera`], [`render`]: the stereo pinhole rig and the ray-cast Lambert renderer (global
 //!   image, foveated window, pictures with gaze boxes, PNG export).
 //! - [`objects`]: coin / memory card, banana with a breakable neck, bowl, distractors, table cloths.
+//! - [`peel`]: the banana's peel strips (chains of segments on breakable joints) and tearing.
 //! - [`gaze`]: the synthetic eye tracker.
 //! - [`tasks`]: per-subtask start states, scripted experts, geometric global/local labels and
 //!   the appendix scoring.
@@ -21,6 +22,7 @@ pub mod collect;
 pub mod error;
 pub mod gaze;
 pub mod objects;
+pub mod peel;
 pub mod render;
 pub mod robot;
 pub mod tasks;

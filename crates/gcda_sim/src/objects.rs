@@ -5,8 +5,11 @@
 //! through). The banana is a chain of capsules along a circular arc (length, curvature,
 //! thickness, colour and sugar spots vary), with a neck capsule at its top end. It is held by the
 //! left hand through a fixed joint (the state after PickUp). The neck breaks when the right
-//! fingers squeeze it harder than its crush force for 10 ms.
+//! fingers squeeze it harder than its crush force for 10 ms; the pulp (the banana body) breaks
+//! when a right finger presses it harder than its crush force for 10 ms (only where a task sets
+//! that force: the peeling subtasks). Peel strips on the banana are in [`crate::peel`].
 
+use crate::peel::{PeelStrip, StripId};
 use crate::render::{Material, Pattern};
 use crate::world::groups;
 use gcda_types::{ArmSide, Bimanual};
@@ -61,6 +64,19 @@ pub struct Banana {
     squeeze_substeps: u32,
     /// Largest squeeze seen, newtons.
     pub max_squeeze_n: f32,
+    /// The body's capsule colliders (the pulp under the peel).
+    pub body_colliders: Vec<ColliderHandle>,
+    /// A right finger pressing the pulp harder than this for 10 ms breaks it, newtons (infinite:
+    /// never; GraspNeck keeps it so).
+    pub pulp_crush_force_n: f32,
+    /// Whether the pulp has broken.
+    pub pulp_broken: bool,
+    /// Consecutive substeps pressed above the pulp crush force.
+    pulp_substeps: u32,
+    /// Largest finger force on the pulp seen, newtons.
+    pub max_pulp_force_n: f32,
+    /// The neck and its strip were peeled off before the episode (the neck collider is removed).
+    pub neck_peeled: bool,
 }
 
 impl Banana {
@@ -86,6 +102,15 @@ pub struct Scene {
     pub distractors: Vec<RigidBodyHandle>,
     /// MoveBowl's bowl.
     pub bowl: Option<Bowl>,
+    /// Peel strips on the banana (empty unless a peeling subtask added them).
+    pub strips: Vec<PeelStrip>,
+}
+
+impl Scene {
+    /// The strip `id`, if the banana has it.
+    pub fn strip(&self, id: StripId) -> Option<&PeelStrip> {
+        self.strips.iter().find(|s| s.id == id)
+    }
 }
 
 /// A bowl: a flat bottom and a ring of wall segments (a polygonal cylinder, open at the top).
@@ -171,35 +196,60 @@ impl Scene {
         dt: f32,
     ) {
         if let Some(banana) = self.banana.as_mut() {
-            if banana.neck_broken {
-                return;
-            }
             let fr = fingers.get(ArmSide::Right);
-            let push = |f: ColliderHandle| -> f32 {
-                physics
-                    .contact_pair(f, banana.neck)
-                    .map(|p| p.total_impulse_magnitude() / dt)
-                    .unwrap_or(0.0)
-            };
-            let squeeze = push(fr[0]).min(push(fr[1]));
-            banana.max_squeeze_n = banana.max_squeeze_n.max(squeeze);
-            if squeeze > banana.crush_force_n {
-                banana.squeeze_substeps += 1;
-            } else {
-                banana.squeeze_substeps = 0;
-            }
-            if banana.squeeze_substeps >= CRUSH_SUBSTEPS {
-                banana.neck_broken = true;
-                if let Some(c) = physics.colliders.get_mut(banana.neck) {
-                    c.user_data = Material::plain([70, 45, 20]).to_user_data();
-                    // A crushed neck is soft: it no longer resists the fingers.
-                    c.set_collision_groups(InteractionGroups::new(
-                        groups::HELD_LEFT,
-                        Group::NONE,
-                        InteractionTestMode::And,
-                    ));
+            if !banana.neck_broken && !banana.neck_peeled {
+                let push = |f: ColliderHandle| -> f32 {
+                    physics
+                        .contact_pair(f, banana.neck)
+                        .map(|p| p.total_impulse_magnitude() / dt)
+                        .unwrap_or(0.0)
+                };
+                let squeeze = push(fr[0]).min(push(fr[1]));
+                banana.max_squeeze_n = banana.max_squeeze_n.max(squeeze);
+                if squeeze > banana.crush_force_n {
+                    banana.squeeze_substeps += 1;
+                } else {
+                    banana.squeeze_substeps = 0;
+                }
+                if banana.squeeze_substeps >= CRUSH_SUBSTEPS {
+                    banana.neck_broken = true;
+                    if let Some(c) = physics.colliders.get_mut(banana.neck) {
+                        c.user_data = Material::plain([70, 45, 20]).to_user_data();
+                        // A crushed neck is soft: it no longer resists the fingers.
+                        c.set_collision_groups(InteractionGroups::new(
+                            groups::HELD_LEFT,
+                            Group::NONE,
+                            InteractionTestMode::And,
+                        ));
+                    }
                 }
             }
+            if banana.pulp_crush_force_n.is_finite() && !banana.pulp_broken {
+                // The hardest press of one finger on the pulp (all body capsules together).
+                let press = fr
+                    .iter()
+                    .map(|&f| {
+                        banana
+                            .body_colliders
+                            .iter()
+                            .filter_map(|&c| physics.contact_pair(f, c))
+                            .map(|p| p.total_impulse_magnitude() / dt)
+                            .sum::<f32>()
+                    })
+                    .fold(0.0f32, f32::max);
+                banana.max_pulp_force_n = banana.max_pulp_force_n.max(press);
+                if press > banana.pulp_crush_force_n {
+                    banana.pulp_substeps += 1;
+                } else {
+                    banana.pulp_substeps = 0;
+                }
+                if banana.pulp_substeps >= CRUSH_SUBSTEPS {
+                    banana.pulp_broken = true;
+                }
+            }
+        }
+        for strip in &mut self.strips {
+            strip.after_substep(physics, dt);
         }
     }
 }
@@ -456,6 +506,7 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         },
     };
     let n = 6;
+    let mut body_colliders = Vec::with_capacity(n);
     for k in 0..n {
         let s0 = shape.length_m * k as f32 / n as f32;
         let s1 = shape.length_m * (k + 1) as f32 / n as f32;
@@ -463,13 +514,15 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         let (b, _) = shape.axis_at(s1);
         let mid = (k as f32 + 0.5) / n as f32;
         let radius = shape.thickness_m * (0.55 + 0.45 * (std::f32::consts::PI * mid).sin());
-        physics.insert_collider(
-            ColliderBuilder::capsule_from_endpoints(a, b, radius)
-                .density(950.0)
-                .friction(1.0)
-                .collision_groups(held)
-                .user_data(peel.to_user_data()),
-            Some(body),
+        body_colliders.push(
+            physics.insert_collider(
+                ColliderBuilder::capsule_from_endpoints(a, b, radius)
+                    .density(950.0)
+                    .friction(1.0)
+                    .collision_groups(held)
+                    .user_data(peel.to_user_data()),
+                Some(body),
+            ),
         );
     }
     let (top, tangent) = shape.axis_at(shape.length_m);
@@ -503,5 +556,11 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         neck_broken: false,
         squeeze_substeps: 0,
         max_squeeze_n: 0.0,
+        body_colliders,
+        pulp_crush_force_n: f32::INFINITY,
+        pulp_broken: false,
+        pulp_substeps: 0,
+        max_pulp_force_n: 0.0,
+        neck_peeled: false,
     }
 }

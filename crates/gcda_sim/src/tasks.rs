@@ -13,17 +13,22 @@
 //! the paper's failure mode is "not accurately supporting the bowl") score 1 when a pad of the
 //! effective hand touches the bowl's wall and the bowl still stands upright.
 //!
-//! Simulated: PickCoin (coin or memory card), GraspNeck, SupportRight, SupportLeft. Every other
-//! subtask returns [`SimError::UnsupportedSubtask`].
+//! ReachRight and PeelRight (the right peel of a banana after PeelNeck, with the hard-to-reach
+//! cases of ReachRight) are in [`peel_tasks`], with their scores.
+//!
+//! Simulated: PickCoin (coin or memory card), GraspNeck, SupportRight, SupportLeft, ReachRight,
+//! PeelRight. Every other subtask returns [`SimError::UnsupportedSubtask`].
 
 use crate::error::SimError;
 use crate::objects::{self, Banana, BananaShape, ThinKind};
 use crate::world::{ArmTarget, World, WorldConfig, pose_to_iso};
-use gcda_types::{ArmPose, ArmSide, ArmState, Bimanual, SubtaskId, TaskId};
+use gcda_types::{ArmPose, ArmSide, ArmState, Bimanual, HardToReachCase, SubtaskId, TaskId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use serde::Serialize;
+
+pub mod peel_tasks;
 
 /// PickCoin squeezes with the pad spring alone (about 0.3 N on a 22 mm coin, ample for 9 g):
 /// a firmer squeeze pops a 2 mm coin out from between flat pads in rapier.
@@ -44,6 +49,16 @@ pub struct TaskConfig {
     pub distractors: [usize; 2],
     /// Longest demonstration, ticks.
     pub max_ticks: usize,
+    /// Finger force cap used for PeelRight (and ReachRight's world), newtons: a firm pinch on
+    /// the peel (the pulp breaks at 12-16 N of finger press, the peel does not crush).
+    pub peel_grip_force_n: f32,
+    /// ReachRight's hard-to-reach case (`None`: a normal demonstration). Other subtasks ignore it.
+    pub case: Option<HardToReachCase>,
+    /// ReachRight/PeelRight: draw the banana (shape, pose, strips, tear thresholds, cloth,
+    /// distractors) from this seed instead of the episode seed, so that several episodes share
+    /// one banana (the paper repeats non-destructive subtasks 10-20 times per banana); the hand
+    /// start, the expert and the actuation still follow the episode seed.
+    pub banana_seed: Option<u64>,
 }
 
 impl Default for TaskConfig {
@@ -55,6 +70,9 @@ impl Default for TaskConfig {
             neck_grip_force_n: 4.0,
             distractors: [0, 3],
             max_ticks: 60,
+            peel_grip_force_n: 6.0,
+            case: None,
+            banana_seed: None,
         }
     }
 }
@@ -87,6 +105,22 @@ pub struct TaskSetup {
     pub look_start_m: Vector,
     /// The arm whose end-effector decides the global/local boundary.
     pub effective_arm: ArmSide,
+    /// The finger of `effective_arm` that is the effective end-effector (ReachRight: the upper
+    /// finger), by index into [`World::finger_colliders`]; `None`: the tool-centre point.
+    pub effective_finger: Option<usize>,
+    /// The hard-to-reach case of this start state (`Normal` for all but ReachRight's cases).
+    pub case: HardToReachCase,
+}
+
+impl TaskSetup {
+    /// The effective end-effector point in the world: the effective finger's pad tip
+    /// ([`World::fingertip_m`]) or the effective arm's tool-centre point.
+    pub fn effective_point(&self) -> Vector {
+        match self.effective_finger {
+            Some(k) => self.world.fingertip_m(self.effective_arm, k),
+            None => self.world.tool_iso(self.effective_arm).translation,
+        }
+    }
 }
 
 /// Tool pointing straight down (`roll = pi`) with yaw `yaw_rad`.
@@ -356,6 +390,8 @@ fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
         world,
         expert: Box::new(expert),
         effective_arm: ArmSide::Right,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
     })
 }
 
@@ -543,6 +579,8 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
         world,
         expert: Box::new(expert),
         effective_arm: ArmSide::Right,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
     })
 }
 
@@ -742,6 +780,8 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
         world,
         expert: Box::new(expert),
         effective_arm: side,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
     })
 }
 
@@ -752,6 +792,8 @@ pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> R
         (TaskId::Banana, SubtaskId::GraspNeck) => setup_grasp_neck(seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportLeft) => setup_support(ArmSide::Left, seed, cfg),
+        (TaskId::Banana, SubtaskId::ReachRight) => peel_tasks::setup_reach_right(seed, cfg),
+        (TaskId::Banana, SubtaskId::PeelRight) => peel_tasks::setup_peel_right(seed, cfg),
         _ => Err(SimError::UnsupportedSubtask {
             subtask: subtask.name(),
             task: task.name(),
@@ -811,6 +853,8 @@ pub fn score(subtask: SubtaskId, world: &World) -> f32 {
                 .is_some_and(|b| (b.rotation() * Vector::Z).z > 0.97);
             if touch && upright { 1.0 } else { 0.0 }
         }
+        SubtaskId::ReachRight => peel_tasks::score_reach_right(world),
+        SubtaskId::PeelRight => peel_tasks::score_peel(world, crate::peel::StripId::Right),
         _ => 0.0,
     }
 }

@@ -309,6 +309,22 @@ mod tests {
     }
 
     #[test]
+    fn poses_at_and_near_the_wrist_singularity_are_solved() {
+        // A held arm asks for its own FK pose; near sin q5 = 0 wrist 3 is (nearly) free and must
+        // not make every branch fail the FK check.
+        let ur = Ur5::default();
+        for q5 in [0.0, 1e-10, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, -1e-7, PI - 1e-7] {
+            let q = [0.4, -1.3, 1.4, -1.6, q5, 0.7];
+            let target = ur.forward(&q);
+            let near = ur
+                .inverse(ArmSide::Right, &target, &q)
+                .unwrap_or_else(|e| panic!("q5 = {q5}: {e}"));
+            let err = pose_error(&ur.forward(&near), &target);
+            assert!(err < 1e-5, "q5 = {q5}: pose error {err}");
+        }
+    }
+
+    #[test]
     fn far_target_is_unreachable() {
         let ur = Ur5::default();
         let mut m = ur.forward(&[0.3, -1.2, 1.0, -1.4, -1.57, 0.0]);

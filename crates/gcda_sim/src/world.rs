@@ -616,6 +616,27 @@ impl World {
         self.arms.get(side).finger_colliders
     }
 
+    /// The centre of finger `k`'s pad face at its tip (the point of the finger that touches:
+    /// ReachRight/ReachLeft's effective end-effector), world frame. Finger 0 sits on the tool's
+    /// `-x` side, finger 1 on `+x`.
+    pub fn fingertip_m(&self, side: ArmSide, k: usize) -> Vector {
+        let arm = self.arms.get(side);
+        let [fx, _, fz] = arm.cfg.finger_half_extents_m;
+        let k = k.min(1);
+        let sign = if k == 0 { 1.0 } else { -1.0 };
+        self.physics
+            .bodies
+            .get(arm.fingers[k])
+            .map(|b| b.position().transform_point(Vector::new(sign * fx, 0.0, fz)))
+            .unwrap_or(Vector::ZERO)
+    }
+
+    /// The half opening between the pads that gripper command `gripper` drives free fingers to,
+    /// metres (commands above 0.9 squeeze past contact; they report the opening at 0.9).
+    pub fn half_opening_m(&self, side: ArmSide, gripper: f32) -> f32 {
+        self.arms.get(side).cfg.max_half_opening_m * (1.0 - gripper.clamp(0.0, 0.9))
+    }
+
     /// The hand (palm) body of an arm.
     pub fn hand_body(&self, side: ArmSide) -> RigidBodyHandle {
         self.arms.get(side).hand
@@ -690,7 +711,17 @@ impl World {
             {
                 return Err(SimError::NonFinite { what: "arm target" });
             }
-            *goals.get_mut(side) = self.solve(side, &pose)?;
+            *goals.get_mut(side) = match self.solve(side, &pose) {
+                Ok(q) => q,
+                // Holding still (the target is where the arm is) is always possible: when only the
+                // actuation error pushed a held pose out of reach (an arm stretched to the edge of
+                // its workspace), the arm keeps its joints instead of faulting.
+                Err(SimError::Unreachable { .. }) if is_hold(&t.pose, &self.tool_pose(side)) => {
+                    nd = drift;
+                    self.arms.get(side).joints
+                }
+                Err(e) => return Err(e),
+            };
             *drifts.get_mut(side) = nd;
         }
         let n = self.substeps_per_tick();
@@ -786,6 +817,16 @@ impl World {
 
 /// Finger travel past contact at which the motor reaches its force cap, metres.
 pub const SQUEEZE_TRAVEL_M: f32 = 0.01;
+
+/// Whether `target` is the arm's current pose (a hold: `Command::Hold`, or a zero delta).
+fn is_hold(target: &ArmPose, now: &ArmPose) -> bool {
+    target
+        .position_m
+        .iter()
+        .zip(&now.position_m)
+        .chain(target.euler_rad.iter().zip(&now.euler_rad))
+        .all(|(a, b)| (a - b).abs() < 1e-6)
+}
 
 /// Acceleration-based motor stiffness (1/s^2) and damping (1/s) for a squeeze of
 /// `max_force_n`: the spring reaches the cap [`SQUEEZE_TRAVEL_M`] past contact, never softer than
@@ -902,6 +943,33 @@ mod tests {
             .sqrt();
         assert!(d > 1e-3, "holding still should drift, moved {d}");
         assert!(d < 0.05, "drift is bounded, moved {d}");
+    }
+
+    #[test]
+    fn an_arm_at_the_edge_of_its_reach_can_always_hold() {
+        let mut w = world(ActuationConfig::default());
+        // Stretch the right arm away from its base, in ever finer steps, until it is within a
+        // fraction of a millimetre of the edge of its reach (where the actuation noise of a hold
+        // can push the pose out).
+        let mut stretched = false;
+        for step in [0.01, 0.002, 0.0005, 0.0001] {
+            for _ in 0..200 {
+                let now = w.state();
+                let mut t = Bimanual::new(ArmTarget::from(now.left), ArmTarget::from(now.right));
+                t.right.pose.position_m[0] -= step;
+                if w.step_tick(&t).is_err() {
+                    stretched = true;
+                    break;
+                }
+            }
+        }
+        assert!(stretched, "the arm never reached the edge of its workspace");
+        for k in 0..30 {
+            let now = w.state();
+            let hold = Bimanual::new(ArmTarget::from(now.left), ArmTarget::from(now.right));
+            w.step_tick(&hold)
+                .unwrap_or_else(|e| panic!("hold {k} at the edge of reach: {e}"));
+        }
     }
 
     #[test]

@@ -130,6 +130,10 @@ fn right_xyz_mm(
 pub struct GazeJob {
     /// Network config.
     pub cfg: GazePredictorConfig,
+    /// Mean recorded gaze of the training split, raw pixels: the constant predictor whose
+    /// validation error (`baseline_error_pct_width`) tells whether the network learned to find the
+    /// target at all (on PickCoin a predictor collapsed to this constant still scored 4.7%).
+    pub mean_gaze_px: [f32; 4],
 }
 
 impl Job for GazeJob {
@@ -170,6 +174,14 @@ impl Job for GazeJob {
                 m.add(
                     "gaze_error_pct_width",
                     100.0 * (l + r) / 2.0 / model.raw_wh[0] as f64,
+                    1.0,
+                );
+                let c = self.mean_gaze_px;
+                let bl = f64::from((c[0] - t[0]).hypot(c[1] - t[1]));
+                let br = f64::from((c[2] - t[2]).hypot(c[3] - t[3]));
+                m.add(
+                    "baseline_error_pct_width",
+                    100.0 * (bl + br) / 2.0 / model.raw_wh[0] as f64,
                     1.0,
                 );
             }

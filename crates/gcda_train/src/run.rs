@@ -97,12 +97,14 @@ impl std::str::FromStr for NetworkKind {
 /// Paper-silent: the classifiers (ATC, NSC, case) get the action networks' lr and epochs.
 ///
 /// `sim`: a short CPU schedule that fits a 200-demonstration GraspNeck run into 20 minutes on a
-/// 2-core machine. It takes ~1/100 of the paper's optimiser steps, so the action networks and
-/// classifiers start at lr 1e-3 (gaze keeps the paper's 1e-4) and decay by cosine to 1% of it
-/// (paper-silent): at 1e-5 and 1e-4 the ATC had not left its class prior after 4 epochs (78% = the
-/// share of local frames) and the goal error was still 110 mm / 31 mm; at a constant 1e-3 the
-/// validation goal error jumped between 17 and 21 mm from epoch 6 on (measured on a 110-demo set;
-/// see the crate README).
+/// 2-core machine. It takes ~1/100 of the paper's optimiser steps, so every network starts at lr
+/// 1e-3 and decays by cosine to 1% of it (paper-silent): at 1e-5 and 1e-4 the ATC had not left its
+/// class prior after 4 epochs (78% = the share of local frames) and the goal error was still 110 mm
+/// / 31 mm; at a constant 1e-3 the validation goal error jumped between 17 and 21 mm from epoch 6 on
+/// (measured on a 110-demo set). The gaze predictor at the paper's 1e-4 collapsed to a constant on
+/// PickCoin (120 demos: 4.70% of the width after 7 epochs, flat from epoch 1; 1e-3: 4.06% after 7,
+/// 2.55% after 20) and was no better on GraspNeck (220 demos, 6 epochs: 1.66% at 1e-4, 1.53% at
+/// 1e-3). See the crate README.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Schedule {
     /// Gaze predictor epochs.
@@ -171,7 +173,7 @@ impl Schedule {
                 gaze: 6,
                 action: 8,
                 classifier: 3,
-                gaze_lr: 1e-4,
+                gaze_lr: 1e-3,
                 action_lr: 1e-3,
                 classifier_lr: 1e-3,
                 decay: LrDecay::Cosine { final_fraction: 0.01 },
@@ -470,11 +472,17 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
         let (train, val) = both(&|_| Some(0));
+        let mut mean_gaze_px = [0f32; 4];
+        for it in &train {
+            for (m, g) in mean_gaze_px.iter_mut().zip(data.samples[it.index].gaze) {
+                *m += g / train.len().max(1) as f32;
+            }
+        }
         planned.push(Planned {
             name: "gaze".into(),
             kind: NetworkKind::Gaze,
             role: Role::Gaze,
-            plan: Plan::Gaze(GazeJob { cfg }),
+            plan: Plan::Gaze(GazeJob { cfg, mean_gaze_px }),
             image: ImageSource::Global,
             train,
             val,

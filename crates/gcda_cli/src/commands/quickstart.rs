@@ -33,7 +33,7 @@ pub struct QuickstartArgs {
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
     pub trials: usize,
-    /// Epochs of the action networks (gaze gets 3/5 of them, the ATC 1/3, at least 1).
+    /// Epochs of the action networks and the gaze predictor (the ATC gets 1/3, at least 1).
     #[arg(long, default_value_t = 12)]
     pub epochs: usize,
     /// Seed.
@@ -54,7 +54,15 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         args.episodes,
         data.display()
     );
-    let c = collect(task, subtask, args.episodes, args.seed, preset, &data, true)?;
+    let c = collect(
+        task,
+        subtask,
+        args.episodes,
+        args.seed,
+        &gcda_sim::CollectConfig::new(preset),
+        &data,
+        true,
+    )?;
     println!(
         "      {} episodes, expert success {:.0}%, mean score {:.3}",
         c.total,
@@ -90,7 +98,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let models = args.out.join("train");
     let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
     schedule.action = args.epochs.max(1);
-    schedule.gaze = (args.epochs * 3 / 5).max(1);
+    schedule.gaze = args.epochs.max(1);
     schedule.classifier = (args.epochs / 3).max(1);
     println!(
         "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}) into {}",

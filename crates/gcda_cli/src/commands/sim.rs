@@ -4,7 +4,7 @@ use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_sim::{CollectConfig, SimRobot};
-use gcda_types::{ArmSide, Command, Robot, SubtaskId, TaskId, VisionPreset};
+use gcda_types::{ArmSide, Command, HardToReachCase, Robot, SubtaskId, TaskId, VisionPreset};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -36,6 +36,27 @@ impl PresetArg {
     }
 }
 
+/// A hard-to-reach case of ReachRight (paper "Modifications for consecutive banana peeling").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CaseArg {
+    /// Normal demonstrations.
+    Normal,
+    /// The hand starts beside the peel on its left and comes back.
+    FromLeft,
+    /// The hand starts beside the peel on its right and comes back.
+    FromRight,
+}
+
+impl CaseArg {
+    fn case(self) -> Option<HardToReachCase> {
+        match self {
+            CaseArg::Normal => None,
+            CaseArg::FromLeft => Some(HardToReachCase::FromLeft),
+            CaseArg::FromRight => Some(HardToReachCase::FromRight),
+        }
+    }
+}
+
 /// `gcda sim` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum SimCommand {
@@ -60,6 +81,16 @@ pub enum SimCommand {
         /// Output dataset directory.
         #[arg(long)]
         out: PathBuf,
+        /// ReachRight: record this hard-to-reach case. To mix cases in one dataset, collect the
+        /// normal episodes, then run again with a larger `--episodes` and the case: the new
+        /// episodes are appended.
+        #[arg(long, value_enum, default_value_t = CaseArg::Normal)]
+        case: CaseArg,
+        /// ReachRight/PeelRight: draw the banana from this seed for every episode, so the episodes
+        /// repeat the subtask on one banana (the paper repeats non-destructive subtasks 10-20 times
+        /// per banana); the hand start and the actuation still vary per episode.
+        #[arg(long)]
+        banana_seed: Option<u64>,
     },
     /// Render a start scene as PNGs: raw stereo with gaze and fovea drawn, global and foveated views.
     Render {
@@ -112,8 +143,13 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             seed,
             preset,
             out,
+            case,
+            banana_seed,
         } => {
-            let report = collect(*task, *subtask, *episodes, *seed, preset.preset(), out, true)?;
+            let mut cfg = CollectConfig::new(preset.preset());
+            cfg.task.case = case.case();
+            cfg.task.banana_seed = *banana_seed;
+            let report = collect(*task, *subtask, *episodes, *seed, &cfg, out, true)?;
             println!(
                 "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}",
                 out.display(),
@@ -189,10 +225,11 @@ pub fn collect(
     subtask: SubtaskId,
     episodes: usize,
     seed: u64,
-    preset: VisionPreset,
+    cfg: &CollectConfig,
     out: &Path,
     progress: bool,
 ) -> anyhow::Result<CollectSummary> {
+    let preset = cfg.task.world.preset;
     if !task.contains(subtask) {
         bail!("subtask {subtask} is not part of task {task} (see `gcda tasks --task {task}`)");
     }
@@ -220,8 +257,7 @@ pub fn collect(
         .progress_chars("=> "),
     );
     bar.set_prefix(format!("collect {subtask}"));
-    let cfg = CollectConfig::new(preset);
-    let report = gcda_sim::collect_episodes_range(&cfg, task, subtask, done..episodes, seed, |ep| {
+    let report = gcda_sim::collect_episodes_range(cfg, task, subtask, done..episodes, seed, |ep| {
         writer.append_episode(&ep)?;
         bar.inc(1);
         Ok::<(), gcda_data::DataError>(())

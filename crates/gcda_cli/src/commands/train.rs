@@ -68,7 +68,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub epochs: Option<usize>,
     /// Multiplies the preset's learning rates (paper: 1e-5 action networks and classifiers, 1e-4
-    /// gaze; sim: 1e-3 and 1e-4).
+    /// gaze; sim: 1e-3 for all).
     #[arg(long, default_value_t = 1.0)]
     pub lr_scale: f64,
     /// Stop after this many epochs in this invocation (to test --resume).

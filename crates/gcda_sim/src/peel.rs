@@ -1,0 +1,391 @@
+//! Peel strips on the banana and how they tear.
+//!
+//! # The model
+//! A strip (neck, right or left) is a chain of a few thin rigid boxes lying on the banana's
+//! surface along its length, from just below the neck (segment 0, the top) down to 40 % of the
+//! banana's length (the last segment, the strip's *bottom*). Each segment is a dynamic
+//! body held by two kinds of fixed joints:
+//!
+//! - a **base** joint to the banana body (the peel's adhesion to the pulp), which tears when the
+//!   magnitude of its linear force exceeds the strip's *peel force*;
+//! - a **link** joint to the next segment down (the peel itself), which tears when the load
+//!   *across* the strip (the joint frame's x axis: sideways, tangent to the banana's surface)
+//!   exceeds the strip's *shear force*, or when the total load exceeds its *tension force*.
+//!
+//! The paper is silent on the mechanics; these choices make the appendix's outcomes physical:
+//! a pull roughly along the banana axis (downwards, away from the neck, in the plane of the
+//! strip's length and the surface normal) loads the links along the strip, which they carry
+//! (`tension = 3.5-4.5 x peel`, peel 1.8-2.6 N), so the base joints give one after another and the strip peels
+//! off segment after segment ("entirely torn"); a sideways pull loads the first link across the
+//! strip, and since `shear = 0.5-0.65 x peel` it breaks before the next base joint peels: the
+//! strip tears half-way and its bottom stays attached. Forces are read after every physics
+//! substep from the joints' solver impulses (`ImpulseJoint::impulses`, linear part in the joint's
+//! first frame) divided by the step; a joint over its threshold is removed at once. Segments and
+//! joints are visited in a fixed order, so tearing is deterministic. Thresholds vary per episode.
+//!
+//! Strips do not collide with the banana body or with each other (they share the banana's
+//! collision group), so a peeled strip can swing through the pulp; the right fingers, the right
+//! arm, the table and free objects do collide with them. Segments are denser than real peel
+//! (6 g/cm^3) so the finger:segment mass ratio stays within what rapier's solver handles well.
+//!
+//! # Opened strips and the peel/pulp border
+//! After PeelNeck the neck strip is gone and the top segments of the right and left strips have
+//! come loose: an *opened* strip's segment 0 is a flap without a base joint, bent outwards about
+//! its lower edge by 55-62 degrees, so a finger fits between it and the pulp. The *border between
+//! peel and pulp* ([`PeelStrip::border_in_world`]) is the centre of the flap's inner face at its
+//! top edge, where the paper's effective finger must go.
+//!
+//! # Exposed pulp
+//! Under every segment sits a thin pale-cream patch on the banana body (no collisions, no mass):
+//! it is hidden by the segment above it and shows where the peel has come off.
+
+use crate::objects::BananaShape;
+use crate::render::Material;
+use crate::world::groups;
+use rand::Rng;
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Which peel strip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum StripId {
+    /// The strip under the neck (PeelNeck peels it).
+    Neck,
+    /// The right peel (ReachRight/PeelRight).
+    Right,
+    /// The left peel (ReachLeft/PeelLeft).
+    Left,
+}
+
+/// Tear thresholds of one strip, newtons.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TearStrength {
+    /// A base joint (segment to pulp) tears above this linear force.
+    pub peel_n: f32,
+    /// A link joint (segment to segment) tears above this linear force in any direction.
+    pub tension_n: f32,
+    /// A link joint tears above this force across the strip (sideways).
+    pub shear_n: f32,
+}
+
+impl TearStrength {
+    /// Per-episode thresholds: peel 1.8-2.6 N, tension 3.5-4.5 x peel, shear 0.5-0.65 x peel.
+    pub fn random(rng: &mut impl Rng) -> Self {
+        let peel_n = rng.random_range(1.8..2.6);
+        Self {
+            peel_n,
+            tension_n: peel_n * rng.random_range(3.5..4.5),
+            shear_n: peel_n * rng.random_range(0.5..0.65),
+        }
+    }
+}
+
+/// Where a strip lies and in which state it starts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StripSpec {
+    /// Which strip.
+    pub id: StripId,
+    /// Azimuth around the banana axis, radians: 0 is the arc's inner normal (towards the centre of
+    /// curvature), `pi / 2` the banana frame's `+y`.
+    pub azimuth_rad: f32,
+    /// Strip width, metres.
+    pub width_m: f32,
+    /// Number of segments.
+    pub segments: usize,
+    /// Whether the top segment is an opened flap (the state after PeelNeck).
+    pub opened: bool,
+    /// Flap angle away from the pulp, radians (used when `opened`).
+    pub flap_angle_rad: f32,
+    /// Whether the strip is still on the banana (false: already peeled, only its pulp shows).
+    pub present: bool,
+    /// Tear thresholds.
+    pub strength: TearStrength,
+}
+
+/// One segment of a strip.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StripSegment {
+    /// Its body.
+    pub body: RigidBodyHandle,
+    /// Its collider.
+    pub collider: ColliderHandle,
+    /// The pulp patch under it (on the banana body).
+    pub pulp: ColliderHandle,
+    /// Joint to the banana body; `None` once peeled off (or for an opened flap).
+    pub base: Option<ImpulseJointHandle>,
+    /// Joint to the next segment down; `None` once torn (and for the last segment).
+    pub link: Option<ImpulseJointHandle>,
+    /// Largest base-joint force seen, newtons.
+    pub max_base_n: f32,
+    /// Largest sideways link force seen, newtons.
+    pub max_link_shear_n: f32,
+}
+
+/// A peel strip: segments from the top (0, next to the neck) to the bottom.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeelStrip {
+    /// Which strip.
+    pub id: StripId,
+    /// Its segments, top first (empty when the strip was peeled before the episode).
+    pub segments: Vec<StripSegment>,
+    /// Segment half extents: across, thickness, along the banana, metres.
+    pub half_extents_m: [f32; 3],
+    /// Tear thresholds.
+    pub strength: TearStrength,
+    /// Base joints intact when the episode started.
+    pub initially_attached: usize,
+    /// The banana body.
+    pub banana_body: RigidBodyHandle,
+    /// Segment poses relative to the banana body at creation (flap included).
+    pub rest_local: Vec<Pose>,
+}
+
+/// Colour of the exposed pulp.
+pub const PULP_RGB: [u8; 3] = [238, 228, 190];
+/// Density of strip segments, kg/m^3 (see the module doc).
+const SEGMENT_DENSITY: f32 = 6000.0;
+/// Top of the strips, as a fraction of the banana length.
+const STRIP_TOP_FRAC: f32 = 0.985;
+/// Bottom of the strips (above the left hand's grip at 25 % of the length).
+const STRIP_BOTTOM_FRAC: f32 = 0.4;
+/// Half thickness of a strip segment, metres.
+const STRIP_HALF_THICKNESS_M: f32 = 0.0025;
+
+/// Radius of the banana body at arc length `s` (the capsule covering it; see `add_banana`).
+pub fn body_radius_at(shape: &BananaShape, s: f32) -> f32 {
+    let n = 6;
+    let k = ((s / shape.length_m) * n as f32)
+        .floor()
+        .clamp(0.0, (n - 1) as f32);
+    let mid = (k + 0.5) / n as f32;
+    shape.thickness_m * (0.55 + 0.45 * (std::f32::consts::PI * mid).sin())
+}
+
+/// Unit outward normal at azimuth `phi` around the axis at arc length `s` (banana frame).
+pub fn surface_normal(shape: &BananaShape, s: f32, phi: f32) -> Vector {
+    let th = s / shape.curvature_radius_m;
+    let inner = Vector::new(th.cos(), 0.0, -th.sin());
+    inner * phi.cos() + Vector::Y * phi.sin()
+}
+
+impl PeelStrip {
+    /// Base joints still intact.
+    pub fn attached_count(&self) -> usize {
+        self.segments.iter().filter(|s| s.base.is_some()).count()
+    }
+
+    /// Fraction of the segments still stuck to the pulp (0 when the strip has none).
+    pub fn attached_fraction(&self) -> f32 {
+        if self.segments.is_empty() {
+            return 0.0;
+        }
+        self.attached_count() as f32 / self.segments.len() as f32
+    }
+
+    /// Whether the bottom segment is still stuck to the pulp.
+    pub fn bottom_attached(&self) -> bool {
+        self.segments.last().is_some_and(|s| s.base.is_some())
+    }
+
+    /// Whether every segment has come off the pulp.
+    pub fn entirely_torn(&self) -> bool {
+        !self.segments.is_empty() && self.attached_count() == 0
+    }
+
+    /// Whether the peel itself has torn (a link joint broke).
+    pub fn links_torn(&self) -> usize {
+        let n = self.segments.len().saturating_sub(1);
+        n - self.segments[..n].iter().filter(|s| s.link.is_some()).count()
+    }
+
+    /// Whether anything happened to the strip since the start (a segment peeled or the strip tore).
+    pub fn changed(&self) -> bool {
+        self.attached_count() < self.initially_attached || self.links_torn() > 0
+    }
+
+    /// The world pose of segment `k`.
+    pub fn segment_pose(&self, physics: &PhysicsWorld, k: usize) -> Option<Pose> {
+        let seg = self.segments.get(k)?;
+        physics.bodies.get(seg.body).map(|b| *b.position())
+    }
+
+    /// The border between peel and pulp: the centre of the top segment's inner face at its top
+    /// edge, with the segment's world pose (x across, y away from the pulp, z along the segment
+    /// towards its top edge).
+    pub fn border_in_world(&self, physics: &PhysicsWorld) -> Option<(Vector, Pose)> {
+        let pose = self.segment_pose(physics, 0)?;
+        let [_, ht, hl] = self.half_extents_m;
+        Some((pose.transform_point(Vector::new(0.0, -ht, hl)), pose))
+    }
+
+    /// Where segment 0 rests on the banana (flap pose included), in the world.
+    pub fn rest_pose_in_world(&self, physics: &PhysicsWorld, k: usize) -> Option<Pose> {
+        let b = physics.bodies.get(self.banana_body)?;
+        self.rest_local.get(k).map(|l| *b.position() * *l)
+    }
+
+    /// Checks every joint's force after a physics substep of `dt` seconds and removes the joints
+    /// over their thresholds (base: peel force; link: shear across the strip or tension).
+    pub fn after_substep(&mut self, physics: &mut PhysicsWorld, dt: f32) {
+        let st = self.strength;
+        for k in 0..self.segments.len() {
+            if let Some(h) = self.segments[k].base {
+                let f = physics
+                    .impulse_joints
+                    .get(h)
+                    .map(|j| Vector::new(j.impulses[0], j.impulses[1], j.impulses[2]).length() / dt)
+                    .unwrap_or(0.0);
+                let seg = &mut self.segments[k];
+                seg.max_base_n = seg.max_base_n.max(f);
+                if f > st.peel_n {
+                    physics.remove_impulse_joint(h);
+                    seg.base = None;
+                }
+            }
+            if let Some(h) = self.segments[k].link {
+                let f = physics
+                    .impulse_joints
+                    .get(h)
+                    .map(|j| Vector::new(j.impulses[0], j.impulses[1], j.impulses[2]) / dt)
+                    .unwrap_or(Vector::ZERO);
+                let seg = &mut self.segments[k];
+                seg.max_link_shear_n = seg.max_link_shear_n.max(f.x.abs());
+                if f.x.abs() > st.shear_n || f.length() > st.tension_n {
+                    physics.remove_impulse_joint(h);
+                    seg.link = None;
+                }
+            }
+        }
+    }
+}
+
+/// Adds a strip to a banana whose body is `banana_body` (already at its pose) and whose shape is
+/// `shape`. A strip that is not `present` adds only its exposed pulp.
+pub fn add_strip(
+    physics: &mut PhysicsWorld,
+    banana_body: RigidBodyHandle,
+    shape: &BananaShape,
+    spec: &StripSpec,
+) -> PeelStrip {
+    let banana_pose = physics
+        .bodies
+        .get(banana_body)
+        .map(|b| *b.position())
+        .unwrap_or(Pose::IDENTITY);
+    let n = spec.segments.max(1);
+    let s_top = STRIP_TOP_FRAC * shape.length_m;
+    let s_bot = STRIP_BOTTOM_FRAC * shape.length_m;
+    let seg_len = (s_top - s_bot) / n as f32;
+    let half = [0.5 * spec.width_m, STRIP_HALF_THICKNESS_M, 0.5 * seg_len];
+    let groups_strip = InteractionGroups::new(
+        groups::HELD_LEFT,
+        groups::TABLE | groups::OBJECT | groups::LINKS_RIGHT | groups::FINGERS_RIGHT,
+        InteractionTestMode::And,
+    );
+    let peel = Material {
+        rgb: shape.rgb,
+        pattern: crate::render::Pattern::Spots {
+            seed: shape.spot_seed ^ spec.id as u32,
+            density_pct: shape.spots_pct,
+        },
+    };
+    let mut segments = Vec::with_capacity(n);
+    let mut rest_local = Vec::with_capacity(n);
+    for k in 0..n {
+        let sb = s_top - seg_len * (k + 1) as f32;
+        let sa = s_top - seg_len * k as f32;
+        let sm = 0.5 * (sa + sb);
+        let r = (0..=4)
+            .map(|i| body_radius_at(shape, sb + (sa - sb) * i as f32 / 4.0))
+            .fold(0.0f32, f32::max);
+        let (c_axis, t) = shape.axis_at(sm);
+        let y = surface_normal(shape, sm, spec.azimuth_rad);
+        let x = y.cross(t);
+        let rot = Rotation::from_mat3(&Matrix::from_cols(x, y, t)).normalize();
+        // Pulp patch: flush with the body surface under the segment.
+        let pulp_pose = Pose::from_parts(c_axis + y * (r - 0.0004), rot);
+        let pulp = physics.insert_collider(
+            ColliderBuilder::cuboid(half[0] * 0.95, 0.0004, half[2])
+                .position(pulp_pose)
+                .density(0.0)
+                .collision_groups(InteractionGroups::new(
+                    Group::NONE,
+                    Group::NONE,
+                    InteractionTestMode::And,
+                ))
+                .user_data(Material::plain(PULP_RGB).to_user_data()),
+            Some(banana_body),
+        );
+        if !spec.present {
+            continue;
+        }
+        let mut local = Pose::from_parts(c_axis + y * (r + half[1] + 0.0003), rot);
+        if k == 0 && spec.opened {
+            // Bend the flap outwards about its inner lower edge.
+            let hinge = local.transform_point(Vector::new(0.0, -half[1], -half[2]));
+            let frot = rot * Rotation::from_rotation_x(-spec.flap_angle_rad);
+            let centre = hinge + frot * Vector::new(0.0, half[1], half[2]);
+            local = Pose::from_parts(centre, frot);
+        }
+        let world_pose = banana_pose * local;
+        let body = physics.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(world_pose)
+                .linear_damping(1.0)
+                .angular_damping(2.0),
+        );
+        let collider = physics.insert_collider(
+            ColliderBuilder::cuboid(half[0], half[1], half[2])
+                .density(SEGMENT_DENSITY)
+                .friction(1.2)
+                .collision_groups(groups_strip)
+                .user_data(peel.to_user_data()),
+            Some(body),
+        );
+        let base = if k == 0 && spec.opened {
+            None
+        } else {
+            Some(
+                physics.insert_impulse_joint(
+                    banana_body,
+                    body,
+                    FixedJointBuilder::new()
+                        .local_frame1(local)
+                        .local_frame2(Pose::IDENTITY)
+                        .contacts_enabled(false),
+                ),
+            )
+        };
+        rest_local.push(local);
+        segments.push(StripSegment {
+            body,
+            collider,
+            pulp,
+            base,
+            link: None,
+            max_base_n: 0.0,
+            max_link_shear_n: 0.0,
+        });
+    }
+    // Links: segment k to k + 1, the frame at k + 1's top edge with k + 1's axes.
+    for k in 0..segments.len().saturating_sub(1) {
+        let (pk, pn) = (banana_pose * rest_local[k], banana_pose * rest_local[k + 1]);
+        let frame = Pose::from_parts(pn.transform_point(Vector::new(0.0, 0.0, half[2])), pn.rotation);
+        let joint = FixedJointBuilder::new()
+            .local_frame1(pk.inverse() * frame)
+            .local_frame2(pn.inverse() * frame)
+            .contacts_enabled(false);
+        let (b1, b2) = (segments[k].body, segments[k + 1].body);
+        segments[k].link = Some(physics.insert_impulse_joint(b1, b2, joint));
+    }
+    let initially_attached = segments.iter().filter(|s| s.base.is_some()).count();
+    PeelStrip {
+        id: spec.id,
+        segments,
+        half_extents_m: half,
+        strength: spec.strength,
+        initially_attached,
+        banana_body,
+        rest_local,
+    }
+}

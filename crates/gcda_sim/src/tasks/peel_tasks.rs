@@ -1,0 +1,583 @@
+//! ReachRight and PeelRight: the banana after PeelNeck, its right peel opened into a flap.
+//!
+//! # Start state (both)
+//! The banana hangs in the left hand as after PickUp (shape and grip vary as in GraspNeck), about
+//! upright. The neck and its strip were peeled before the episode (the neck collider is gone and
+//! the pale pulp under the neck strip shows); the right and left strips are on the banana, each
+//! four segments from just below the neck to 40 % of its length, their top segments opened into
+//! flaps (see [`crate::peel`]). The right strip faces the robot and the camera, the left one faces
+//! away. The hand starts 0.3-0.4 m away, tool down (normal case), or already at the flap but 2-4 cm
+//! to its left or right in the left camera image, 2.5 mm clear of the flap's plane (the
+//! hard-to-reach cases, [`HardToReachCase`]: the paper's "missed the target peel").
+//!
+//! # Geometry of the reach (paper-silent, chosen so that the paper's naming holds)
+//! The hand reaches along the flap, the tool axis pointing down the flap into the gap between
+//! flap and pulp, its closing axis along the flap's normal: finger 0 slides between flap and
+//! pulp, finger 1 stays outside. The flap opens upwards and towards the robot, away from the
+//! pulp, so the tool points down and away from the robot and finger 0 (on the pulp side) is the
+//! *upper* finger, the paper's effective end-effector of ReachRight. The goal puts finger 0's pad
+//! on the flap's inner face, 5-7 mm below its top edge (the peel/pulp border), resting on it.
+//!
+//! # Scores (appendix "Scoring criteria", tolerances are ours)
+//! - ReachRight: 1 if the upper finger's pad tip is within [`BORDER_TOLERANCE_M`] of the border
+//!   point and touches the flap, the flap is still on the strip and the pulp is intact; else 0.
+//! - PeelRight: 1 if every segment of the right strip has come off the pulp; 0.5 if the strip
+//!   peeled or tore but its bottom is still attached; 0 if nothing tore or the pulp broke.
+
+use super::{
+    Approach, ExpertCommand, Phase, TaskConfig, TaskSetup, clamp_norm, hold, pose_of, random_approach,
+    tool_down, touching,
+};
+use crate::error::SimError;
+use crate::objects::{self, BananaShape};
+use crate::peel::{self, PeelStrip, StripId, StripSpec, TearStrength};
+use crate::world::{ArmTarget, World, WorldConfig};
+use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+
+/// How close the effective fingertip must be to the peel/pulp border for ReachRight, metres.
+/// The fingertip must also touch the flap; 8 mm is a bit more than the expert's aim point
+/// (5-7 mm below the edge, where the finger fits between flap and pulp) and under a 1 cm miss
+/// beside the peel (which puts the tip at least 10 mm from the border).
+pub const BORDER_TOLERANCE_M: f32 = 0.008;
+/// The effective finger of ReachRight: finger 0 (tool `-x`), the upper one at the goal.
+pub const REACH_RIGHT_FINGER: usize = 0;
+/// Gripper command while reaching: pads 10.5 mm apart, the flap (5 mm) fits between them.
+const REACH_GRIPPER: f32 = 0.85;
+
+/// How far the reaching pad stays off the flap's inner face while it slides down, metres.
+const CLEAR_M: f32 = 0.0025;
+/// How far the reaching pad presses into the flap's inner face, metres: none (the pad rests on
+/// it; with the contact stiffness below even 0.2 mm pushes about 1 N, near the peel force).
+const PRESS_M: f32 = 0.0;
+
+/// Natural frequency of dynamic-dynamic contacts in the peeling worlds, Hz (rapier: 30).
+const PEEL_CONTACT_HZ: f32 = 150.0;
+/// Damping ratio of those contacts (rapier: 10).
+const PEEL_CONTACT_DAMPING: f32 = 5.0;
+
+/// Everything random about the banana start of ReachRight/PeelRight, drawn from the banana
+/// stream so that several episodes can share one banana ([`TaskConfig::banana_seed`]).
+#[derive(Debug, Clone)]
+struct BananaStart {
+    table: crate::render::Material,
+    shape: BananaShape,
+    left0: ArmState,
+    lean: f32,
+    yaw: f32,
+    grip_frac: f32,
+    strips: [StripSpec; 3],
+    pulp_crush_n: f32,
+    distractor_rng: ChaCha8Rng,
+    n_distractors: usize,
+}
+
+fn banana_start(seed: u64, cfg: &TaskConfig) -> BananaStart {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xba7a_7ee1);
+    let table = objects::random_table(&mut rng);
+    let shape = BananaShape::random(&mut rng);
+    let hold_yaw: f32 = rng.random_range(-0.2..0.2);
+    let left_rot = Rotation::from_rotation_z(hold_yaw)
+        * Rotation::from_mat3(&Matrix::from_cols(Vector::Y, Vector::Z, Vector::X));
+    let left_pos = Vector::new(
+        rng.random_range(-0.12..-0.07),
+        rng.random_range(0.02..0.08),
+        rng.random_range(0.10..0.13),
+    );
+    let left0 = ArmState {
+        pose: pose_of(left_pos, left_rot),
+        gripper: 0.5,
+    };
+    let bend = shape.length_m / shape.curvature_radius_m;
+    // Top tilt = bend - lean, towards +x (the banana about upright, as in GraspNeck).
+    let tilt = rng.random_range(-0.15..0.15);
+    let lean = bend - tilt;
+    let yaw = rng.random_range(-0.25..0.25);
+    let width = rng.random_range(0.010..0.012);
+    let flap = rng.random_range(0.96..1.08);
+    let spec = |id, azimuth_rad: f32, present: bool, rng: &mut ChaCha8Rng| StripSpec {
+        id,
+        azimuth_rad,
+        width_m: width,
+        segments: 4,
+        opened: true,
+        flap_angle_rad: flap,
+        present,
+        strength: TearStrength::random(rng),
+    };
+    // Azimuth -pi/2 is the banana frame's -y: it faces the robot and the camera. The right peel
+    // faces them, the left peel faces away (Reposition would turn it round), and the neck strip
+    // ran along the concave side between them.
+    let strips = [
+        spec(StripId::Neck, 0.1, false, &mut rng),
+        spec(
+            StripId::Right,
+            -std::f32::consts::FRAC_PI_2 + rng.random_range(-0.2..0.2),
+            true,
+            &mut rng,
+        ),
+        spec(StripId::Left, std::f32::consts::FRAC_PI_2, true, &mut rng),
+    ];
+    let pulp_crush_n = rng.random_range(12.0..16.0);
+    let n_distractors = rng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    BananaStart {
+        table,
+        shape,
+        left0,
+        lean,
+        yaw,
+        grip_frac: 0.25,
+        strips,
+        pulp_crush_n,
+        distractor_rng: ChaCha8Rng::seed_from_u64(rng.random()),
+        n_distractors,
+    }
+}
+
+/// Builds the world of a banana start with the right hand at `right0`.
+fn build_world(b: &BananaStart, right0: ArmState, seed: u64, cfg: &TaskConfig) -> Result<World, SimError> {
+    let wcfg = WorldConfig {
+        seed: seed ^ 0x5eed_9ee1,
+        ..cfg.world
+    };
+    let mut world = World::new(wcfg, &Bimanual::new(b.left0, right0), b.table)?;
+    // Pinching a peel between two dynamic fingers is a dynamic-dynamic contact: rapier's default
+    // softness for those (30 Hz) lets 2.5 N push a pad millimetres into the peel and through it;
+    // 150 Hz keeps the 6 N pinch about 1 mm deep in the 5 mm peel.
+    world.physics.integration_parameters.contact_softness =
+        SpringCoefficients::new(PEEL_CONTACT_HZ, PEEL_CONTACT_DAMPING);
+    world.set_gripper_max_force(ArmSide::Right, cfg.peel_grip_force_n);
+    let banana_rot = Rotation::from_rotation_z(b.yaw) * Rotation::from_rotation_y(-b.lean);
+    let left_iso = world.tool_iso(ArmSide::Left);
+    let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
+    let (grip_local, _) = b.shape.axis_at(b.grip_frac * b.shape.length_m);
+    let banana_pose = Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot);
+    let mut banana = objects::add_banana(&mut world.physics, &b.shape, banana_pose);
+    // The neck was peeled with its strip (PeelNeck): remove it.
+    world.physics.remove_collider(banana.neck);
+    banana.neck_peeled = true;
+    banana.pulp_crush_force_n = b.pulp_crush_n;
+    let hand_from_banana = left_iso.inverse() * banana_pose;
+    world.physics.insert_impulse_joint(
+        world.hand_body(ArmSide::Left),
+        banana.body,
+        FixedJointBuilder::new()
+            .local_frame1(hand_from_banana)
+            .local_frame2(Pose::IDENTITY)
+            .contacts_enabled(false),
+    );
+    for spec in &b.strips {
+        let strip = peel::add_strip(&mut world.physics, banana.body, &b.shape, spec);
+        world.scene.strips.push(strip);
+    }
+    world.scene.banana = Some(banana);
+    let lp = b.left0.pose.position_m;
+    let avoid = [[lp[0], lp[1]], [0.25, -0.05], [-0.32, -0.05]];
+    let mut drng = b.distractor_rng.clone();
+    world.scene.distractors =
+        objects::add_distractors(&mut world.physics, b.n_distractors, &avoid, 0.09, &mut drng);
+    Ok(world)
+}
+
+/// The right strip of the world.
+fn right_strip(world: &World) -> Option<&PeelStrip> {
+    world.scene.strip(StripId::Right)
+}
+
+/// Grasp frame at the flap: tool `z` down the flap, tool `x` along the flap's outward normal.
+fn flap_rot(flap: &Pose) -> Rotation {
+    let z = -(flap.rotation * Vector::Z);
+    let x = flap.rotation * Vector::Y;
+    let y = z.cross(x);
+    Rotation::from_mat3(&Matrix::from_cols(x, y, z)).normalize()
+}
+
+/// The TCP that puts finger 0's pad at `depth_m` below the border, `clear_m` off the flap's inner
+/// face (negative: pressed in), with the gripper at `gripper`.
+fn reach_tcp(world: &World, border: Vector, flap: &Pose, depth_m: f32, clear_m: f32, gripper: f32) -> Vector {
+    let (z, y) = (flap.rotation * Vector::Z, flap.rotation * Vector::Y);
+    let pad = border - z * depth_m - y * clear_m;
+    pad + y * world.half_opening_m(ArmSide::Right, gripper)
+}
+
+/// ReachRight's expert: min-jerk approach to a few centimetres out along the flap, then
+/// closed-loop last-inch reaching of finger 0 onto the flap's inner face at the border.
+struct ReachExpert {
+    phase: Phase,
+    approach: Approach,
+    depth_m: f32,
+    gain: f32,
+    left: ArmTarget,
+    last: ArmTarget,
+}
+
+impl ReachExpert {
+    /// One closed-loop step towards the reach goal; returns the target and whether it converged.
+    fn local_step(&self, world: &World) -> (ArmTarget, bool) {
+        let Some((border, flap)) = right_strip(world).and_then(|s| s.border_in_world(&world.physics)) else {
+            return (self.last, true);
+        };
+        let rot = flap_rot(&flap);
+        let z = flap.rotation * Vector::Z;
+        let meas = world.tool_iso(ArmSide::Right).translation;
+        let press = reach_tcp(world, border, &flap, self.depth_m, -PRESS_M, REACH_GRIPPER);
+        let converged = (press - meas).length() < 0.0012;
+        // Misalignment from the line the pad slides down, CLEAR_M off the flap's inner face.
+        let clear = reach_tcp(world, border, &flap, self.depth_m, CLEAR_M, REACH_GRIPPER);
+        let e = clear - meas;
+        let axial = z * e.dot(z);
+        let lateral = e - axial;
+        // Height of the fingertips above the flap's top edge, along the flap.
+        let above = (meas - border).dot(z);
+        let next = if converged {
+            press
+        } else if lateral.length() > 0.003 {
+            if above < 0.008 {
+                // Beside the flap (a missed reach): back out along the flap first.
+                meas + z * (0.012 - above).clamp(0.0, 0.012)
+            } else {
+                // Line up with the flap above its edge.
+                meas + clamp_norm(lateral * self.gain, 0.010) + z * (0.015 - above).clamp(-0.01, 0.01)
+            }
+        } else {
+            // In line: slide down along the flap, clear of it until the last 3 mm, then rest on it.
+            let goal = if axial.length() > 0.003 { clear } else { press };
+            let e = goal - meas;
+            let ax = z * e.dot(z);
+            meas + (e - ax) * self.gain.max(0.8) + clamp_norm(ax, 0.008)
+        };
+        (
+            ArmTarget {
+                pose: pose_of(next, rot),
+                gripper: REACH_GRIPPER,
+            },
+            converged,
+        )
+    }
+}
+
+impl super::Expert for ReachExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let look = right_strip(world)
+            .and_then(|s| s.border_in_world(&world.physics))
+            .map(|(b, _)| b)
+            .unwrap_or(Vector::ZERO);
+        let mut done = false;
+        let right = match self.phase {
+            Phase::Approach(k) => {
+                let (pose, g) = self.approach.at(k);
+                self.phase = if k + 1 >= self.approach.ticks {
+                    Phase::Local(0)
+                } else {
+                    Phase::Approach(k + 1)
+                };
+                ArmTarget { pose, gripper: g }
+            }
+            Phase::Local(k) => {
+                let (t, converged) = self.local_step(world);
+                self.phase = if converged || k >= 25 {
+                    Phase::Close(0)
+                } else {
+                    Phase::Local(k + 1)
+                };
+                t
+            }
+            // Hold one tick on the goal so the pad rests on the flap.
+            Phase::Close(_) => {
+                self.phase = Phase::Done;
+                self.local_step(world).0
+            }
+            Phase::Lift(_) | Phase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = right;
+        ExpertCommand {
+            targets: Bimanual::new(self.left, right),
+            look_at_m: look,
+            done,
+        }
+    }
+}
+
+/// The right hand's start: away and tool down (normal), or at the flap but beside it.
+fn reach_setup(seed: u64, cfg: &TaskConfig) -> Result<(World, ReachExpert, HardToReachCase), SimError> {
+    let case = cfg.case.unwrap_or(HardToReachCase::Normal);
+    let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7eac_4419);
+    let far = ArmState {
+        pose: tool_down(
+            [
+                rng.random_range(0.18..0.28),
+                rng.random_range(-0.10..0.02),
+                rng.random_range(0.30..0.40),
+            ],
+            rng.random_range(-0.4..0.4),
+        ),
+        gripper: 0.0,
+    };
+    let depth_m = rng.random_range(0.005..0.007);
+    let mut world = build_world(&bstart, far, seed, cfg)?;
+    if case != HardToReachCase::Normal {
+        // Where the reach would end, then the same pose 2-4 cm beside the flap, on the side the
+        // case names as seen in the left image, 2 mm clear of its plane.
+        let (border, flap) = right_strip(&world)
+            .and_then(|s| s.border_in_world(&world.physics))
+            .ok_or(SimError::InvalidConfig {
+                field: "case",
+                value: format!("{case:?}"),
+                expected: "a banana with a right strip",
+            })?;
+        let goal = reach_tcp(&world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER);
+        let across = flap.rotation * Vector::X;
+        let u = |p: Vector| world.rig.eyes.left.project(p).map(|uv| uv[0]).unwrap_or(0.0);
+        let left_sign = if u(border + across * 0.02) < u(border) {
+            1.0
+        } else {
+            -1.0
+        };
+        let sign = if case == HardToReachCase::FromLeft {
+            left_sign
+        } else {
+            -left_sign
+        };
+        let off = across * (sign * rng.random_range(0.02..0.04))
+            + (flap.rotation * Vector::Z) * rng.random_range(-0.002..0.004);
+        let rot = Rotation::from_rotation_z(rng.random_range(-0.05..0.05)) * flap_rot(&flap);
+        let start = ArmState {
+            pose: pose_of(goal + off, rot),
+            gripper: REACH_GRIPPER,
+        };
+        world = build_world(&bstart, start, seed, cfg)?;
+    }
+    let h = Bimanual::new(ArmTarget::from(bstart.left0), hold(&world, ArmSide::Right));
+    world.step_tick(&h)?;
+    let start = world.tool_iso(ArmSide::Right);
+    let (border, flap) = right_strip(&world)
+        .and_then(|s| s.border_in_world(&world.physics))
+        .unwrap_or((Vector::ZERO, Pose::IDENTITY));
+    let mut expert = ReachExpert {
+        phase: Phase::Local(0),
+        approach: random_approach(&mut rng, start, start, 0.0, 0.0),
+        depth_m,
+        gain: rng.random_range(0.6..0.85),
+        left: ArmTarget::from(bstart.left0),
+        last: hold(&world, ArmSide::Right),
+    };
+    if case == HardToReachCase::Normal {
+        // Aim 4-7 cm out along the flap, a few millimetres off.
+        let z = flap.rotation * Vector::Z;
+        let aim = reach_tcp(&world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER)
+            + z * rng.random_range(0.04..0.07)
+            + Vector::new(
+                rng.random_range(-0.005..0.005),
+                rng.random_range(-0.005..0.005),
+                rng.random_range(-0.005..0.005),
+            );
+        let goal = Pose::from_parts(aim, flap_rot(&flap));
+        expert.approach = random_approach(&mut rng, start, goal, 0.0, REACH_GRIPPER);
+        expert.phase = Phase::Approach(0);
+    }
+    Ok((world, expert, case))
+}
+
+/// ReachRight: see the module doc.
+pub(super) fn setup_reach_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let (world, expert, case) = reach_setup(seed, cfg)?;
+    Ok(TaskSetup {
+        look_start_m: world.tool_iso(ArmSide::Right).translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Right,
+        effective_finger: Some(REACH_RIGHT_FINGER),
+        case,
+    })
+}
+
+/// PeelRight's expert: close on the flap keeping the pinch centred on it (local), then a
+/// min-jerk pull 3-4 cm out along the flap (the direction the pinch's friction holds; a pull
+/// across the pads would only push the fingers open) followed by 8-11 cm down the banana and away
+/// from it (global).
+struct PeelExpert {
+    phase: Phase,
+    depth_m: f32,
+    out_len_m: f32,
+    out_ticks: usize,
+    pull_len_m: f32,
+    pull_out: f32,
+    pull_ticks: usize,
+    pull: Option<[Approach; 2]>,
+    left: ArmTarget,
+    last: ArmTarget,
+}
+
+impl super::Expert for PeelExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let strip = right_strip(world);
+        let border = strip.and_then(|s| s.border_in_world(&world.physics));
+        let look = border.map(|(b, _)| b).unwrap_or(Vector::ZERO);
+        let mut done = false;
+        let right = match self.phase {
+            Phase::Approach(_) | Phase::Local(_) | Phase::Close(_) => {
+                let k = match self.phase {
+                    Phase::Close(k) => k,
+                    _ => 0,
+                };
+                // Close in steps, keeping the inner pad on the flap's inner face while the outer
+                // one comes in, then centre the pinch on the flap (closed loop on the flap pose).
+                const CLOSE: [f32; 3] = [0.92, 0.97, 1.0];
+                let g = CLOSE[k.min(CLOSE.len() - 1)];
+                let t = match border {
+                    Some((b, flap)) => {
+                        let ht = strip.map(|s| s.half_extents_m[1]).unwrap_or(0.0015);
+                        let z = flap.rotation * Vector::Z;
+                        let y = flap.rotation * Vector::Y;
+                        let pad = b - z * self.depth_m;
+                        let tcp = if g < 1.0 {
+                            pad + y * world.half_opening_m(ArmSide::Right, g)
+                        } else {
+                            pad + y * ht
+                        };
+                        ArmTarget {
+                            pose: pose_of(tcp, flap_rot(&flap)),
+                            gripper: g,
+                        }
+                    }
+                    None => self.last,
+                };
+                self.phase = if k >= CLOSE.len() {
+                    Phase::Lift(0)
+                } else {
+                    Phase::Close(k + 1)
+                };
+                t
+            }
+            Phase::Lift(k) => {
+                let [out, down] = match self.pull {
+                    Some(p) => p,
+                    None => {
+                        // First out along the flap (the pinch's friction carries that pull, and it
+                        // lifts the strip off the pulp), then down the banana and away from it.
+                        let start = world.tool_iso(ArmSide::Right);
+                        let (flap_z, rest) = match (
+                            border,
+                            strip.and_then(|s| s.rest_pose_in_world(&world.physics, 1)),
+                        ) {
+                            (Some((_, f)), Some(r)) => (f.rotation * Vector::Z, r),
+                            _ => (Vector::Z, Pose::IDENTITY),
+                        };
+                        let mid =
+                            Pose::from_parts(start.translation + flap_z * self.out_len_m, start.rotation);
+                        let dir = (-(rest.rotation * Vector::Z)
+                            + (rest.rotation * Vector::Y) * self.pull_out)
+                            .normalize_or(-Vector::Z);
+                        let goal = Pose::from_parts(mid.translation + dir * self.pull_len_m, start.rotation);
+                        let seg = |start, goal, ticks| Approach {
+                            start,
+                            goal,
+                            via_m: Vector::ZERO,
+                            ticks,
+                            warp: 1.0,
+                            gripper_from: 1.0,
+                            gripper_to: 1.0,
+                        };
+                        let p = [seg(start, mid, self.out_ticks), seg(mid, goal, self.pull_ticks)];
+                        self.pull = Some(p);
+                        p
+                    }
+                };
+                let (pose, g) = if k < out.ticks {
+                    out.at(k)
+                } else {
+                    down.at(k - out.ticks)
+                };
+                self.phase = if k + 1 >= out.ticks + down.ticks {
+                    Phase::Done
+                } else {
+                    Phase::Lift(k + 1)
+                };
+                ArmTarget { pose, gripper: g }
+            }
+            Phase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = right;
+        ExpertCommand {
+            targets: Bimanual::new(self.left, right),
+            look_at_m: look,
+            done,
+        }
+    }
+}
+
+/// PeelRight: the end state of a ReachRight demonstration of the same seed (run unrecorded),
+/// then the peel expert.
+pub(super) fn setup_peel_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let reach_cfg = TaskConfig { case: None, ..*cfg };
+    let (mut world, mut reach, _) = reach_setup(seed, &reach_cfg)?;
+    for _ in 0..cfg.max_ticks {
+        let cmd = super::Expert::step(&mut reach, &world);
+        if cmd.done {
+            break;
+        }
+        world.step_tick(&cmd.targets)?;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9ee1_0417);
+    let expert = PeelExpert {
+        phase: Phase::Close(0),
+        depth_m: reach.depth_m,
+        out_len_m: rng.random_range(0.03..0.04),
+        out_ticks: rng.random_range(3..5),
+        pull_len_m: rng.random_range(0.08..0.11),
+        pull_out: rng.random_range(0.6..0.9),
+        pull_ticks: rng.random_range(6..9),
+        pull: None,
+        left: reach.left,
+        last: hold(&world, ArmSide::Right),
+    };
+    Ok(TaskSetup {
+        look_start_m: world.tool_iso(ArmSide::Right).translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Right,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
+    })
+}
+
+/// ReachRight's score (see the module doc).
+pub(super) fn score_reach_right(world: &World) -> f32 {
+    let (Some(strip), Some(banana)) = (right_strip(world), world.scene.banana.as_ref()) else {
+        return 0.0;
+    };
+    let Some((border, _)) = strip.border_in_world(&world.physics) else {
+        return 0.0;
+    };
+    let tip = world.fingertip_m(ArmSide::Right, REACH_RIGHT_FINGER);
+    let finger = world.finger_colliders(ArmSide::Right)[REACH_RIGHT_FINGER];
+    let near = (tip - border).length() < BORDER_TOLERANCE_M;
+    let touch = touching(world, finger, strip.segments[0].collider);
+    let intact = !strip.changed() && !banana.pulp_broken;
+    if near && touch && intact { 1.0 } else { 0.0 }
+}
+
+/// PeelRight's score (see the module doc).
+pub(super) fn score_peel(world: &World, id: StripId) -> f32 {
+    let (Some(strip), Some(banana)) = (world.scene.strip(id), world.scene.banana.as_ref()) else {
+        return 0.0;
+    };
+    if banana.pulp_broken {
+        0.0
+    } else if strip.entirely_torn() {
+        1.0
+    } else if strip.changed() {
+        0.5
+    } else {
+        0.0
+    }
+}

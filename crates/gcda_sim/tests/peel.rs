@@ -1,0 +1,277 @@
+//! ReachRight and PeelRight on the peel-strip banana: expert success, hard-to-reach cases,
+//! reachable failures (sideways tear, a miss beside the peel, a crushed pulp), labels and
+//! determinism.
+//!
+//! The 50-episode expert figures are `#[ignore]`d (slow in the dev profile):
+//! `cargo test --release -p gcda_sim --test peel -- --ignored`.
+
+use gcda_sim::collect::{CollectConfig, episode_seed, run_episode};
+use gcda_sim::peel::StripId;
+use gcda_sim::tasks::{self, TaskSetup, score};
+use gcda_sim::world::ArmTarget;
+use gcda_types::{ActionTypeLabel, ArmSide, Bimanual, HardToReachCase, SubtaskId, TaskId, VisionPreset};
+use rapier3d::prelude::*;
+use std::hash::{Hash, Hasher};
+
+fn no_images() -> CollectConfig {
+    let mut cfg = CollectConfig::new(VisionPreset::SIM);
+    cfg.images = false;
+    cfg
+}
+
+fn mean_score(sub: SubtaskId, cfg: &CollectConfig, n: usize, seed: u64) -> f32 {
+    let total: f32 = (0..n)
+        .map(|i| {
+            run_episode(TaskId::Banana, sub, episode_seed(seed, i), cfg)
+                .map(|o| o.score)
+                .unwrap_or(0.0)
+        })
+        .sum();
+    total / n as f32
+}
+
+/// Runs the expert to its end.
+fn run_expert(setup: &mut TaskSetup, max_ticks: usize) -> Result<(), gcda_sim::SimError> {
+    for _ in 0..max_ticks {
+        let cmd = setup.expert.step(&setup.world);
+        if cmd.done {
+            break;
+        }
+        setup.world.step_tick(&cmd.targets)?;
+    }
+    Ok(())
+}
+
+/// The right peel's border and top-segment pose.
+fn border_of(setup: &TaskSetup) -> Option<(Vector, Pose)> {
+    setup
+        .world
+        .scene
+        .strip(StripId::Right)?
+        .border_in_world(&setup.world.physics)
+}
+
+#[test]
+fn reach_right_expert_reaches_the_border() {
+    let s = mean_score(SubtaskId::ReachRight, &no_images(), 8, 5005);
+    assert!(s >= 0.95, "ReachRight expert mean score {s}");
+}
+
+#[test]
+fn peel_right_expert_tears_the_strip_off() {
+    let s = mean_score(SubtaskId::PeelRight, &no_images(), 8, 6006);
+    assert!(s >= 0.95, "PeelRight expert mean score {s}");
+}
+
+#[test]
+#[ignore = "50 episodes per subtask; run in release"]
+fn fifty_episode_expert_scores() {
+    let cfg = no_images();
+    for sub in [SubtaskId::ReachRight, SubtaskId::PeelRight] {
+        let s = mean_score(sub, &cfg, 50, 7007);
+        println!("{sub}: mean score over 50 episodes {s}");
+        assert!(s >= 0.95, "{sub} expert mean score {s}");
+    }
+    for case in [HardToReachCase::FromLeft, HardToReachCase::FromRight] {
+        let mut c = cfg;
+        c.task.case = Some(case);
+        let s = mean_score(SubtaskId::ReachRight, &c, 50, 7007);
+        println!("reach-right {case:?}: mean score over 50 episodes {s}");
+        assert!(s >= 0.95, "{case:?} mean score {s}");
+    }
+}
+
+#[test]
+fn hard_to_reach_cases_start_beside_the_peel_and_recover() {
+    for case in [HardToReachCase::FromLeft, HardToReachCase::FromRight] {
+        let mut cfg = no_images();
+        cfg.task.case = Some(case);
+        let mut us = vec![];
+        for i in 0..3 {
+            let seed = episode_seed(8008, i);
+            let setup = tasks::setup(TaskId::Banana, SubtaskId::ReachRight, seed, &cfg.task).unwrap();
+            assert_eq!(setup.case, case);
+            let (b, _) = border_of(&setup).unwrap();
+            let tip = setup.effective_point();
+            let d = (tip - b).length();
+            assert!(
+                (0.015..0.05).contains(&d),
+                "{case:?}: start {d} m from the border"
+            );
+            let rig = &setup.world.rig;
+            let u = |p: Vector| rig.eyes.left.project(p).unwrap()[0];
+            us.push(u(tip) - u(b));
+            let out = run_episode(TaskId::Banana, SubtaskId::ReachRight, seed, &cfg).unwrap();
+            assert_eq!(out.episode.meta.case, case);
+            assert_eq!(out.score, 1.0, "{case:?} seed {seed}");
+        }
+        // FromLeft starts left of the peel in the left image, FromRight right of it.
+        let left = case == HardToReachCase::FromLeft;
+        assert!(us.iter().all(|&du| (du < 0.0) == left), "{case:?}: {us:?}");
+    }
+}
+
+#[test]
+fn a_reach_one_centimetre_beside_the_peel_misses() {
+    let cfg = no_images();
+    let seed = 21;
+    let demo = run_episode(TaskId::Banana, SubtaskId::ReachRight, seed, &cfg).unwrap();
+    assert_eq!(demo.score, 1.0);
+    let mut setup = tasks::setup(TaskId::Banana, SubtaskId::ReachRight, seed, &cfg.task).unwrap();
+    let (_, flap) = border_of(&setup).unwrap();
+    let across = flap.rotation * Vector::X;
+    for f in &demo.episode.frames[1..] {
+        let mut t = Bimanual::new(ArmTarget::from(f.state.left), ArmTarget::from(f.state.right));
+        for (p, a) in t
+            .right
+            .pose
+            .position_m
+            .iter_mut()
+            .zip([across.x, across.y, across.z])
+        {
+            *p += 0.01 * a;
+        }
+        setup.world.step_tick(&t).unwrap();
+    }
+    assert_eq!(score(SubtaskId::ReachRight, &setup.world), 0.0);
+}
+
+#[test]
+fn pulling_the_peel_sideways_tears_it_half_way() {
+    let cfg = no_images();
+    let seed = 31;
+    let mut setup = tasks::setup(TaskId::Banana, SubtaskId::PeelRight, seed, &cfg.task).unwrap();
+    // The expert's local part: close on the flap.
+    for _ in 0..4 {
+        let cmd = setup.expert.step(&setup.world);
+        setup.world.step_tick(&cmd.targets).unwrap();
+    }
+    assert!(setup.world.state().right.gripper >= 0.9);
+    // Then pull across the strip instead of along it.
+    let (_, flap) = border_of(&setup).unwrap();
+    let across = flap.rotation * Vector::X;
+    let left = ArmTarget::from(setup.world.state().left);
+    for _ in 0..6 {
+        let mut t = ArmTarget::from(setup.world.state().right);
+        for (p, a) in t.pose.position_m.iter_mut().zip([across.x, across.y, across.z]) {
+            *p += 0.01 * a;
+        }
+        t.gripper = 1.0;
+        setup.world.step_tick(&Bimanual::new(left, t)).unwrap();
+    }
+    let strip = setup.world.scene.strip(StripId::Right).unwrap();
+    assert!(strip.links_torn() > 0, "the strip tore");
+    assert!(strip.bottom_attached(), "its bottom stays on the pulp");
+    assert_eq!(score(SubtaskId::PeelRight, &setup.world), 0.5);
+    // The expert's pull from the same start tears it off entirely.
+    let ok = run_episode(TaskId::Banana, SubtaskId::PeelRight, seed, &cfg).unwrap();
+    assert_eq!(ok.score, 1.0);
+}
+
+#[test]
+fn pressing_into_the_pulp_breaks_it() {
+    let cfg = no_images();
+    let mut setup = tasks::setup(TaskId::Banana, SubtaskId::ReachRight, 41, &cfg.task).unwrap();
+    run_expert(&mut setup, cfg.task.max_ticks).unwrap();
+    assert_eq!(score(SubtaskId::ReachRight, &setup.world), 1.0);
+    // Push the hand 3.2 cm on along its tool axis: the upper finger rams the pulp at the bottom
+    // of the gap between flap and pulp (along the closing axis the finger motor would yield).
+    let inward = setup.world.tool_iso(ArmSide::Right).rotation * Vector::Z;
+    let left = ArmTarget::from(setup.world.state().left);
+    for _ in 0..4 {
+        let mut t = ArmTarget::from(setup.world.state().right);
+        for (p, a) in t.pose.position_m.iter_mut().zip([inward.x, inward.y, inward.z]) {
+            *p += 0.008 * a;
+        }
+        setup.world.step_tick(&Bimanual::new(left, t)).unwrap();
+    }
+    let banana = setup.world.scene.banana.as_ref().unwrap();
+    assert!(banana.pulp_broken, "max press {} N", banana.max_pulp_force_n);
+    assert_eq!(score(SubtaskId::ReachRight, &setup.world), 0.0);
+}
+
+#[test]
+fn labels_follow_the_boundaries() {
+    let cfg = no_images();
+    use ActionTypeLabel::*;
+    let reach = run_episode(TaskId::Banana, SubtaskId::ReachRight, 51, &cfg)
+        .unwrap()
+        .episode;
+    let l: Vec<_> = reach.frames.iter().map(|f| f.action_type).collect();
+    assert_eq!((l[0], *l.last().unwrap()), (Global, Local), "{l:?}");
+    assert_eq!(l.windows(2).filter(|w| w[0] != w[1]).count(), 1, "{l:?}");
+    let peel = run_episode(TaskId::Banana, SubtaskId::PeelRight, 51, &cfg)
+        .unwrap()
+        .episode;
+    let l: Vec<_> = peel.frames.iter().map(|f| f.action_type).collect();
+    assert_eq!((l[0], *l.last().unwrap()), (Local, Global), "{l:?}");
+    assert_eq!(l.windows(2).filter(|w| w[0] != w[1]).count(), 1, "{l:?}");
+    // Local exactly while the gripper is not closed yet.
+    for f in &peel.frames {
+        assert_eq!(f.action_type == Global, f.state.right.gripper >= 0.9);
+    }
+}
+
+fn episode_hash(e: &gcda_data::Episode) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for f in &e.frames {
+        f.images.left.data.hash(&mut h);
+        if let Some(fv) = &f.fovea {
+            fv.left.data.hash(&mut h);
+        }
+        for v in f
+            .state
+            .encode()
+            .iter()
+            .chain(f.action.encode().iter())
+            .chain(f.gaze.encode().iter())
+            .chain(f.force_torque.force_n.iter())
+        {
+            v.to_bits().hash(&mut h);
+        }
+        f.action_type.to_i64().hash(&mut h);
+    }
+    h.finish()
+}
+
+#[test]
+fn same_seed_gives_identical_peel_episodes() {
+    let mut cfg = CollectConfig::new(VisionPreset::SIM);
+    let hash = |sub, seed, cfg: &CollectConfig| {
+        episode_hash(&run_episode(TaskId::Banana, sub, seed, cfg).unwrap().episode)
+    };
+    // With images for ReachRight; PeelRight and a hard-to-reach case without (speed).
+    assert_eq!(
+        hash(SubtaskId::ReachRight, 61, &cfg),
+        hash(SubtaskId::ReachRight, 61, &cfg)
+    );
+    cfg.images = false;
+    assert_eq!(
+        hash(SubtaskId::PeelRight, 61, &cfg),
+        hash(SubtaskId::PeelRight, 61, &cfg)
+    );
+    assert_ne!(
+        hash(SubtaskId::PeelRight, 61, &cfg),
+        hash(SubtaskId::PeelRight, 62, &cfg)
+    );
+    cfg.task.case = Some(HardToReachCase::FromRight);
+    assert_eq!(
+        hash(SubtaskId::ReachRight, 63, &cfg),
+        hash(SubtaskId::ReachRight, 63, &cfg)
+    );
+}
+
+#[test]
+fn episodes_can_share_one_banana() {
+    let mut cfg = no_images();
+    cfg.task.banana_seed = Some(99);
+    let a = tasks::setup(TaskId::Banana, SubtaskId::ReachRight, 1, &cfg.task).unwrap();
+    let b = tasks::setup(TaskId::Banana, SubtaskId::ReachRight, 2, &cfg.task).unwrap();
+    let (ba, _) = border_of(&a).unwrap();
+    let (bb, _) = border_of(&b).unwrap();
+    // The same banana up to the left hand's actuation noise.
+    assert!((ba - bb).length() < 2e-3, "same banana, same border");
+    let ra = a.world.tool_iso(ArmSide::Right).translation;
+    let rb = b.world.tool_iso(ArmSide::Right).translation;
+    assert!((ra - rb).length() > 1e-3, "different hand starts");
+}
