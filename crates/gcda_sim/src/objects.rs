@@ -80,6 +80,12 @@ pub struct Banana {
 }
 
 impl Banana {
+    /// The middle of the neck in the world frame (where GraspNeck's operator looks).
+    pub fn neck_centre_in_world(&self, physics: &PhysicsWorld) -> Option<Vector> {
+        let (tip, axis) = self.neck_in_world(physics)?;
+        Some(tip - axis * (0.5 * self.neck_length_m))
+    }
+
     /// Neck tip and axis in the world frame.
     pub fn neck_in_world(&self, physics: &PhysicsWorld) -> Option<(Vector, Vector)> {
         let b = physics.bodies.get(self.body)?;

@@ -280,6 +280,19 @@ pub struct NetworkSummary {
     pub state: FitState,
 }
 
+impl NetworkSummary {
+    /// The best-epoch validation metrics as `name value, ...` with `decimals` digits.
+    pub fn best_val_text(&self, decimals: usize) -> String {
+        let m: Vec<String> = self
+            .state
+            .best_val
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.decimals$}"))
+            .collect();
+        m.join(", ")
+    }
+}
+
 /// `summary.json` of a run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainSummary {
@@ -326,12 +339,6 @@ impl TrainSummary {
             self.val_episodes
         );
         for n in &self.networks {
-            let m: Vec<String> = n
-                .state
-                .best_val
-                .iter()
-                .map(|(k, v)| format!("{k} {v:.4}"))
-                .collect();
             s.push_str(&format!(
                 "| {} | {}/{} | {} | {} | {:.0} | {} |\n",
                 n.name,
@@ -340,7 +347,7 @@ impl TrainSummary {
                 n.state.best_epoch,
                 n.state.steps,
                 n.state.seconds,
-                m.join(", ")
+                n.best_val_text(4)
             ));
         }
         s.push_str("\nCurves: `curves/<network>_<metric>.png`. Raw values: `metrics.csv`.\n");

@@ -126,13 +126,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     .context("training")?;
     let train_s = t_train.elapsed().as_secs_f64();
     for n in &summary.networks {
-        let m: Vec<String> = n
-            .state
-            .best_val
-            .iter()
-            .map(|(k, v)| format!("{k} {v:.3}"))
-            .collect();
-        println!("      {:<7} {}", n.name, m.join(", "));
+        println!("      {:<7} {}", n.name, n.best_val_text(3));
     }
 
     println!(
@@ -210,13 +204,13 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let _ = writeln!(md, "## Training (validation split, best epoch)\n");
     let _ = writeln!(md, "| network | epochs | validation metrics |\n|---|---|---|");
     for n in &summary.networks {
-        let m: Vec<String> = n
-            .state
-            .best_val
-            .iter()
-            .map(|(k, v)| format!("{k} {v:.3}"))
-            .collect();
-        let _ = writeln!(md, "| {} | {} | {} |", n.name, n.state.epochs_done, m.join(", "));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} |",
+            n.name,
+            n.state.epochs_done,
+            n.best_val_text(3)
+        );
     }
     let _ = writeln!(
         md,

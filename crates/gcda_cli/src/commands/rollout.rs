@@ -13,8 +13,8 @@ use gcda_data::{Episode, EpisodeMeta, Frame};
 use gcda_runtime::TaskTick;
 use gcda_runtime::views::{fovea_view, global_view};
 use gcda_types::{
-    Action, ActionType, ActionTypeLabel, AnnotationProvenance, Gaze, HardToReachCase, Observation, SubtaskId,
-    TaskId, VisionPreset,
+    Action, ActionType, ActionTypeLabel, AnnotationProvenance, Gaze, HardToReachCase, Observation, TaskId,
+    VisionPreset,
 };
 
 /// The gaze of a tick without a prediction (it stopped before the gaze predictor): the last
@@ -102,9 +102,4 @@ fn frame(obs: &Observation, gaze: Gaze, label: ActionTypeLabel, preset: &VisionP
         force_torque: obs.force_torque,
         action_type: label,
     }
-}
-
-/// The subtasks of `episodes`, in order (for messages).
-pub fn subtasks_of(episodes: &[Episode]) -> Vec<SubtaskId> {
-    episodes.iter().map(|e| e.meta.subtask).collect()
 }

@@ -128,8 +128,7 @@ fn target_point(world: &gcda_sim::World) -> Option<[f32; 3]> {
             .map(|b| b.translation().to_array());
     }
     let banana = world.scene.banana.as_ref()?;
-    let (tip, axis) = banana.neck_in_world(&world.physics)?;
-    Some((tip - axis * (0.5 * banana.neck_length_m)).to_array())
+    banana.neck_centre_in_world(&world.physics).map(|p| p.to_array())
 }
 
 impl Robot for Shared {
