@@ -150,6 +150,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             trace: None,
             record: Some(&rec),
             max_steps: 40,
+            oracle_gaze: false,
         },
     )
     .unwrap();
@@ -170,6 +171,46 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         assert_eq!(a, d, "actions are the executed s_(t+1) - s_t");
         assert!(ep.frames.iter().all(|f| f.fovea.is_some()));
     }
+
+    // `gcda run --oracle-gaze --trace`: the fovea follows the synthetic operator's gaze on the
+    // coin (its fixation offsets are 1% of the width, ~5 px here), while the tiny gaze predictor
+    // trained for one epoch is far off; the trace records both distances per tick.
+    let trace_of = |oracle_gaze: bool, provider: &mut TrainedProvider| {
+        let dir = tmp.path().join(format!("trace_{oracle_gaze}"));
+        closed_loop_trials(
+            TaskId::PickCoin,
+            provider,
+            &TrialOptions {
+                preset: VisionPreset::SIM,
+                seed: 5,
+                trials: 1,
+                progress: false,
+                trace: Some(&dir),
+                record: None,
+                max_steps: 12,
+                oracle_gaze,
+            },
+        )
+        .unwrap();
+        assert!(dir.join("trial_000.svg").is_file());
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("trial_000.json")).unwrap()).unwrap();
+        json["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|p| p["gaze_error_px"].as_f64())
+            .collect::<Vec<f64>>()
+    };
+    let oracle = trace_of(true, &mut provider);
+    let learned = trace_of(false, &mut provider);
+    assert!(oracle.len() >= 10, "{oracle:?}");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&oracle) < 12.0, "oracle gaze error {oracle:?}");
+    assert!(
+        mean(&learned) > mean(&oracle),
+        "learned {learned:?} vs oracle {oracle:?}"
+    );
 }
 
 fn command_values(c: &Command) -> Vec<f32> {

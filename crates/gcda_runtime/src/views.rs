@@ -11,8 +11,9 @@ pub struct Views {
     pub fovea: StereoImage,
 }
 
-/// The global image: each raw eye image resized (area average) to the preset's global resolution.
-/// Raw images already at global resolution are passed through.
+/// The global image: each raw eye image resized (bilinear, [`RgbImage::resize_linear`], as
+/// `cv2.resize` does by default) to the preset's global resolution. Raw images already at global
+/// resolution are passed through.
 pub fn global_view(raw: &StereoImage, preset: &VisionPreset) -> StereoImage {
     raw.clone()
         .map(|_, img| resize_to(img, preset.global.width, preset.global.height))
@@ -44,7 +45,7 @@ fn resize_to(img: RgbImage, width: u32, height: u32) -> RgbImage {
     if img.width == width && img.height == height {
         img
     } else {
-        img.resize_area(width, height)
+        img.resize_linear(width, height)
     }
 }
 

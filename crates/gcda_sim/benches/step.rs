@@ -6,7 +6,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gcda_sim::collect::{CollectConfig, run_episode};
-use gcda_sim::render::{RenderOptions, render_fovea, render_global};
+use gcda_sim::render::{RenderOptions, render_fovea, render_global_as_runtime};
 use gcda_sim::tasks;
 use gcda_sim::world::ArmTarget;
 use gcda_types::{ArmSide, Bimanual, SubtaskId, TaskId, VisionPreset};
@@ -40,16 +40,21 @@ fn control_step(c: &mut Criterion) {
                     t.right.pose.position_m[0] += if k.is_multiple_of(2) { 0.02 } else { -0.02 };
                     let w = &mut setup.world;
                     let _ = w.step_tick(&t);
-                    black_box(render_global(&w.physics, &w.rig, &preset, &opts));
+                    black_box(render_global_as_runtime(&w.physics, &w.rig, &preset, &opts));
                     black_box(render_fovea(&w.physics, &w.rig, &preset, &gaze, &opts));
                 })
             })
         },
     );
     let p = &setup.world.physics;
-    c.bench_function("render_global_stereo_sim_1core", |b| {
-        b.iter(|| pool.install(|| black_box(render_global(p, &setup.world.rig, &preset, &opts))))
-    });
+    c.bench_function(
+        "render_global_stereo_sim_1core (as the runtime resizes it)",
+        |b| {
+            b.iter(|| {
+                pool.install(|| black_box(render_global_as_runtime(p, &setup.world.rig, &preset, &opts)))
+            })
+        },
+    );
 }
 
 fn demonstration(c: &mut Criterion) {

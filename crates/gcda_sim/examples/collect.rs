@@ -1,7 +1,7 @@
 //! Collects demonstrations into a counting sink and prints the time and success rate.
 //!
 //! `cargo run --release -p gcda_sim --example collect -- grasp-neck 100 [seed] [case]`
-//! (`case`: `from-left` or `from-right`, ReachRight's hard-to-reach starts).
+//! (`case`: `from-left` or `from-right`, ReachRight's and ReachLeft's hard-to-reach starts).
 
 use gcda_sim::collect::{CollectConfig, collect_episodes_with};
 use gcda_types::{HardToReachCase, SubtaskId, TaskId, VisionPreset};

@@ -1,8 +1,9 @@
-//! Writes the README pictures: for a PickCoin, a GraspNeck, a SupportLeft, a ReachRight and a
-//! PeelRight demonstration, the raw stereo image with the gaze (green cross) and the foveated
-//! window (yellow box) at the first local step (ReachRight: the upper fingertip in the fovea), and
-//! the model's inputs there (left global image and left foveated window, `sim` preset). PeelRight
-//! is pictured at its end (the strip pulled off, the pale pulp exposed).
+//! Writes the README pictures: for a PickCoin, a GraspNeck, a SupportLeft, a ReachRight, a
+//! PeelRight, a Reposition, a ReachLeft and a PeelLeft demonstration, the raw stereo image with the
+//! gaze (green cross) and the foveated window (yellow box) at the first local step (ReachRight:
+//! the upper fingertip in the fovea; ReachLeft: the lower one), and the model's inputs there (left
+//! global image and left foveated window, `sim` preset). PeelRight, Reposition and PeelLeft are
+//! pictured at their end (the strip pulled off, the pale pulp exposed; the banana rolled).
 //!
 //! `cargo run --release -p gcda_sim --example pictures -- crates/gcda_sim/docs [name-filter]`
 
@@ -22,6 +23,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (TaskId::MoveBowl, SubtaskId::SupportLeft, "support_left", 5),
         (TaskId::Banana, SubtaskId::ReachRight, "reach_right", 6),
         (TaskId::Banana, SubtaskId::PeelRight, "peel_right", 6),
+        (TaskId::Banana, SubtaskId::Reposition, "reposition", 7),
+        (TaskId::Banana, SubtaskId::ReachLeft, "reach_left", 7),
+        (TaskId::Banana, SubtaskId::PeelLeft, "peel_left", 7),
     ] {
         if !name.contains(filter.as_str()) {
             continue;
@@ -31,7 +35,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut setup = tasks::setup(task, sub, seed, &cfg.task)?;
             let mut eye = EyeTracker::new(cfg.eye, seed);
             let opts = RenderOptions::default();
-            let at_end = sub == SubtaskId::PeelRight;
+            let at_end = matches!(
+                sub,
+                SubtaskId::PeelRight | SubtaskId::Reposition | SubtaskId::PeelLeft
+            );
             for _ in 0..cfg.task.max_ticks {
                 let cmd = setup.expert.step(&setup.world);
                 let gaze = eye.sample(&setup.world.rig, cmd.look_at_m);

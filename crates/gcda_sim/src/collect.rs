@@ -6,14 +6,15 @@
 //! right-wrist F/T and the geometric global/local label. Labels follow the paper's criteria
 //! (Appendix "Boundaries between global/local actions"): for GraspNeck, Reach* and PickCoin a
 //! step is local once the effective end-effector's tool-centre point, projected into the left
-//! eye, lies inside the left foveated window (ReachRight: the upper fingertip, the paper's
+//! eye, lies inside the left foveated window (ReachRight: the upper fingertip, ReachLeft: the lower
+//! one, the paper's
 //! effective end-effector); the switch happens once (as the paper enforces by
 //! re-annotation), so every step after the first local one is local. Episode `i` of a
 //! collection uses the seed `splitmix64(seed + i)`, so the same seed gives identical episodes.
 
 use crate::error::SimError;
 use crate::gaze::{EyeTracker, EyeTrackerConfig};
-use crate::render::{RenderOptions, render_fovea, render_global};
+use crate::render::{RenderOptions, render_fovea, render_global_as_runtime};
 use crate::tasks::{self, TaskConfig};
 use crate::world::World;
 use gcda_data::{Episode, EpisodeMeta, Frame};
@@ -158,7 +159,7 @@ pub fn run_episode(
     let mut flags = Vec::new();
     let world = &mut setup.world;
     for t in 0..=cfg.task.max_ticks {
-        // The effective end-effector: a fingertip (ReachRight's upper finger) or the TCP.
+        // The effective end-effector: a fingertip (Reach*'s upper / lower finger) or the TCP.
         let effective_point = match setup.effective_finger {
             Some(k) => world.fingertip_m(setup.effective_arm, k),
             None => world.tool_iso(setup.effective_arm).translation,
@@ -167,7 +168,7 @@ pub fn run_episode(
         let gaze = eye.sample(&world.rig, cmd.look_at_m);
         let (images, fovea) = if cfg.images {
             (
-                render_global(&world.physics, &world.rig, &preset, &cfg.render),
+                render_global_as_runtime(&world.physics, &world.rig, &preset, &cfg.render),
                 Some(render_fovea(
                     &world.physics,
                     &world.rig,
@@ -273,7 +274,7 @@ pub fn scene_views(
         })?;
     Ok(SceneViews {
         picture: crate::render::render_picture(&w.physics, &w.rig, &preset, &gaze, &cfg.render),
-        global: render_global(&w.physics, &w.rig, &preset, &cfg.render),
+        global: render_global_as_runtime(&w.physics, &w.rig, &preset, &cfg.render),
         fovea: render_fovea(&w.physics, &w.rig, &preset, &gaze, &cfg.render),
         gaze,
     })

@@ -1,10 +1,22 @@
 //! Synthetic eye tracker: where the operator looks, in both eyes' raw pixels.
 //!
 //! The operator fixates a 3-D point (the current target); the gaze is that point projected
-//! through each eye's pinhole camera, plus fixation jitter. When the attended point changes by
-//! more than 2 cm the eyes follow after a saccade lag of a tick or two; an episode starts with
-//! the eyes on the operator's own hand. With a small probability per tick the tracker drops out
-//! and repeats its last sample (what a real tracker's driver does on a blink).
+//! through each eye's pinhole camera, plus a fixation offset and per-sample jitter. When the
+//! attended point changes by more than 2 cm the eyes follow after a saccade lag of a tick or two;
+//! an episode starts with the eyes on the operator's own hand. With a small probability per tick
+//! the tracker drops out and repeats its last sample (what a real tracker's driver does on a
+//! blink).
+//!
+//! The fixation offset models where on the target a person actually looks plus the tracker's
+//! calibration error: a head-mounted tracker (the paper's Tobii in an HMD) is accurate to about
+//! 0.5-1 deg, and a person fixating a coin looks at its edge, the gap beside the fingers, the
+//! fingertips — not its centre. With the camera's ~85 deg horizontal field of view, 1 deg is
+//! about 1.2% of the image width. The offset is drawn at every saccade and again at
+//! micro-saccades (a small probability per tick), and held in between, so consecutive samples
+//! are correlated the way fixations are. Why it matters: the foveated crop is taken at the
+//! recorded gaze, so with a perfect tracker the target sits exactly at the crop's centre in every
+//! training frame and the action networks can ignore it; at test time the crop is centred on the
+//! *predicted* gaze, which is never exact (measured in closed loop: 15-50 px at the sim preset).
 
 use crate::camera::StereoRig;
 use gcda_types::Gaze;
@@ -17,8 +29,13 @@ use serde::{Deserialize, Serialize};
 /// Eye-tracker behaviour.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EyeTrackerConfig {
-    /// Fixation jitter, standard deviation as a fraction of the raw image width.
+    /// Per-sample jitter, standard deviation as a fraction of the raw image width.
     pub jitter_frac: f32,
+    /// Fixation offset (held from one saccade or micro-saccade to the next), standard deviation
+    /// per axis as a fraction of the raw image width.
+    pub fixation_offset_frac: f32,
+    /// Probability per tick of a micro-saccade (a new fixation offset on the same target).
+    pub microsaccade_prob: f64,
     /// Shortest saccade lag, ticks.
     pub min_lag_ticks: u32,
     /// Longest saccade lag, ticks.
@@ -31,6 +48,8 @@ impl Default for EyeTrackerConfig {
     fn default() -> Self {
         Self {
             jitter_frac: 0.003,
+            fixation_offset_frac: 0.01,
+            microsaccade_prob: 0.2,
             min_lag_ticks: 1,
             max_lag_ticks: 2,
             dropout_prob: 0.03,
@@ -46,6 +65,8 @@ pub struct EyeTracker {
     fixation: Option<Vector>,
     pending: Option<(Vector, u32)>,
     last: Option<Gaze>,
+    /// The current fixation offset, raw pixels (the same in both eyes).
+    offset_px: [f32; 2],
 }
 
 impl EyeTracker {
@@ -57,6 +78,7 @@ impl EyeTracker {
             fixation: None,
             pending: None,
             last: None,
+            offset_px: [0.0; 2],
         }
     }
 
@@ -64,6 +86,21 @@ impl EyeTracker {
     pub fn start_at(&mut self, point: Vector) {
         self.fixation = Some(point);
         self.pending = None;
+    }
+
+    /// [`Self::sample`] for a point given as `[x, y, z]` metres (callers without rapier's types).
+    pub fn sample_at(&mut self, rig: &StereoRig, look_at_m: [f32; 3]) -> Gaze {
+        self.sample(rig, Vector::from_array(look_at_m))
+    }
+
+    /// A standard normal sample times `sigma` (0 for a non-positive sigma).
+    fn normal(&mut self, sigma: f32) -> f32 {
+        if sigma <= 0.0 {
+            return 0.0;
+        }
+        Normal::new(0.0f32, sigma)
+            .map(|d| d.sample(&mut self.rng))
+            .unwrap_or(0.0)
     }
 
     /// The gaze of this tick while the operator attends `look_at`.
@@ -83,13 +120,20 @@ impl EyeTracker {
                 }
             }
         }
+        let w = rig.eyes.left.resolution.width as f32;
+        let mut new_fixation = self.last.is_none();
         if let Some((p, lag)) = self.pending {
             if lag == 0 {
                 self.fixation = Some(p);
                 self.pending = None;
+                new_fixation = true;
             } else {
                 self.pending = Some((p, lag - 1));
             }
+        }
+        if new_fixation || self.rng.random_bool(self.cfg.microsaccade_prob.clamp(0.0, 1.0)) {
+            let s = self.cfg.fixation_offset_frac * w;
+            self.offset_px = [self.normal(s), self.normal(s)];
         }
         let fix = self.fixation.unwrap_or(look_at);
         if let Some(last) = self.last
@@ -97,15 +141,10 @@ impl EyeTracker {
         {
             return last;
         }
-        let w = rig.eyes.left.resolution.width as f32;
-        let sigma = (self.cfg.jitter_frac * w).max(0.0);
-        let mut n = || {
-            Normal::new(0.0f32, sigma.max(1e-9))
-                .map(|d| d.sample(&mut self.rng))
-                .unwrap_or(0.0)
-        };
-        let (jx, jy) = (n(), n());
-        let (vx, vy) = (0.2 * n(), 0.2 * n());
+        let sigma = self.cfg.jitter_frac * w;
+        let jx = self.offset_px[0] + self.normal(sigma);
+        let jy = self.offset_px[1] + self.normal(sigma);
+        let (vx, vy) = (self.normal(0.2 * sigma), self.normal(0.2 * sigma));
         let clamp = |uv: [f32; 2], res: gcda_types::Resolution| {
             [
                 uv[0].clamp(0.0, res.width as f32 - 1.0),
@@ -138,6 +177,7 @@ mod tests {
         let rig = StereoRig::new(&CameraMount::PAPER, &VisionPreset::PAPER);
         let cfg = EyeTrackerConfig {
             dropout_prob: 0.0,
+            fixation_offset_frac: 0.0,
             ..EyeTrackerConfig::default()
         };
         let mut et = EyeTracker::new(cfg, 7);
@@ -156,5 +196,30 @@ mod tests {
         }
         let late = errs[3..].iter().copied().fold(0.0, f32::max);
         assert!(late < 20.0, "{errs:?}");
+    }
+
+    #[test]
+    fn fixations_are_offset_from_the_target_and_held_between_saccades() {
+        let rig = StereoRig::new(&CameraMount::PAPER, &VisionPreset::PAPER);
+        let cfg = EyeTrackerConfig {
+            dropout_prob: 0.0,
+            ..EyeTrackerConfig::default()
+        };
+        let mut et = EyeTracker::new(cfg, 11);
+        let target = Vector::new(0.0, 0.1, 0.0);
+        let truth = rig.project_gaze(target).unwrap();
+        et.start_at(target);
+        let samples: Vec<Gaze> = (0..2000).map(|_| et.sample(&rig, target)).collect();
+        let sigma = cfg.fixation_offset_frac * 1280.0;
+        // Mean distance of a 2-D Gaussian offset (plus small jitter) is about 1.25 sigma.
+        let mean = samples.iter().map(|g| g.error_px(&truth)).sum::<f32>() / samples.len() as f32;
+        assert!(
+            mean > 0.9 * sigma && mean < 1.7 * sigma,
+            "mean {mean} px, sigma {sigma}"
+        );
+        // Consecutive samples share their fixation offset most of the time: they are closer to
+        // each other than to the target (independent offsets would be ~1.4x farther apart).
+        let step = samples.windows(2).map(|w| w[0].error_px(&w[1])).sum::<f32>() / (samples.len() - 1) as f32;
+        assert!(step < 0.75 * mean, "step {step} px vs offset {mean} px");
     }
 }

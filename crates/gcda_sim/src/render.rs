@@ -2,15 +2,16 @@
 //!
 //! A pixel's colour comes from the collider it hits: [`Material`] is packed into the collider's
 //! `user_data` (RGB, a procedural pattern such as banana spots or a checker cloth, and its seed).
-//! The global image is the raw camera rendered at the global resolution with the intrinsics
-//! scaled (one ray at the centre of each `raw / global` block, optionally `n x n` rays averaged,
-//! i.e. area-averaging); the foveated window is a sub-window of the raw camera at raw
-//! resolution, placed by [`VisionPreset::fovea_origin_px`]. Rows are rendered in parallel with
+//! The global image a dataset records ([`render_global_as_runtime`]) is bit-identical to the
+//! runtime's bilinear resize of the raw camera image, rendering only the raw pixels that resize
+//! reads; [`render_global`] (one ray per global pixel, optionally `n x n`) is a cheaper picture.
+//! The foveated window is a sub-window of the raw camera at raw resolution, placed by
+//! [`VisionPreset::fovea_origin_px`] (bit-identical to cropping a raw render). Rows are rendered in parallel with
 //! rayon; output is deterministic regardless of the thread count.
 
 use crate::camera::{PinholeCamera, StereoRig};
 use crate::error::SimError;
-use gcda_types::{Bimanual, Gaze, Resolution, RgbImage, StereoImage, VisionPreset};
+use gcda_types::{Bimanual, Gaze, Resolution, RgbImage, StereoImage, VisionPreset, linear_taps};
 use rapier3d::prelude::{PhysicsWorld, Ray, Vector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -249,7 +250,9 @@ pub fn render_raw(world: &PhysicsWorld, rig: &StereoRig, opts: &RenderOptions) -
         .map(|_, cam| render_window(world, &cam, [0.0, 0.0], cam.resolution, 1.0, 1, opts))
 }
 
-/// The global stereo image: the raw image downscaled to `preset.global`.
+/// The global stereo image rendered directly at `preset.global`, `opts.global_supersample` rays
+/// per pixel and axis (default 1: point-sampled). Cheaper than [`render_views`] but not the
+/// runtime's resized image ([`render_global_as_runtime`]): for pictures, not for datasets.
 pub fn render_global(
     world: &PhysicsWorld,
     rig: &StereoRig,
@@ -267,6 +270,58 @@ pub fn render_global(
             opts.global_supersample,
             opts,
         )
+    })
+}
+
+/// The global stereo image exactly as the runtime makes it from a camera frame: the raw image
+/// resized bilinearly ([`RgbImage::resize_linear`], `gcda_runtime::views::global_view`) to
+/// `preset.global` — but only the raw pixels the resize reads are ray-cast ([`linear_taps`]: 2 of
+/// every 4 columns and rows at the sim preset, 2 of 10 at the paper's), each exactly as
+/// [`render_raw`] would, so the result is bit-identical to resizing a full raw render at a
+/// quarter (sim) or a 25th (paper) of its cost.
+///
+/// Datasets are recorded with it so that the networks train on the images they see in closed
+/// loop. ([`render_global`] casts one ray per global pixel at the block's centre: a different
+/// image, and a 2 cm coin — about 1.5 global pixels at the sim preset — looks different in it.)
+pub fn render_global_as_runtime(
+    world: &PhysicsWorld,
+    rig: &StereoRig,
+    preset: &VisionPreset,
+    opts: &RenderOptions,
+) -> StereoImage {
+    let light = Vector::from(opts.light_dir).normalize_or(Vector::Z);
+    rig.eyes.map(|_, cam| {
+        let raw = cam.resolution;
+        let needed = |n_in: u32, n_out: u32| {
+            let mut keep = vec![false; n_in as usize];
+            for (a, b, _) in linear_taps(n_in, n_out) {
+                keep[a as usize] = true;
+                keep[b as usize] = true;
+            }
+            keep
+        };
+        let cols = needed(raw.width, preset.global.width);
+        let rows = needed(raw.height, preset.global.height);
+        let w = raw.width as usize;
+        let mut data = vec![0u8; w * raw.height as usize * 3];
+        data.par_chunks_mut(w * 3).enumerate().for_each(|(j, row)| {
+            if !rows[j] {
+                return;
+            }
+            for (i, _) in cols.iter().enumerate().filter(|(_, k)| **k) {
+                // The same ray and rounding as `render_window` at scale 1, one sample.
+                let c = shade(world, &cam.ray([i as f32 + 0.5, j as f32 + 0.5]), opts, light);
+                for k in 0..3 {
+                    row[i * 3 + k] = c[k].round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        });
+        let sparse = RgbImage {
+            width: raw.width,
+            height: raw.height,
+            data,
+        };
+        sparse.resize_linear(preset.global.width, preset.global.height)
     })
 }
 

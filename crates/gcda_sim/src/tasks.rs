@@ -13,14 +13,17 @@
 //! the paper's failure mode is "not accurately supporting the bowl") score 1 when a pad of the
 //! effective hand touches the bowl's wall and the bowl still stands upright.
 //!
-//! ReachRight and PeelRight (the right peel of a banana after PeelNeck, with the hard-to-reach
-//! cases of ReachRight) are in [`peel_tasks`], with their scores.
+//! ReachRight, PeelRight, Reposition, ReachLeft and PeelLeft (the peels of a banana after
+//! PeelNeck, with the hard-to-reach cases of ReachRight and ReachLeft) are in [`peel_tasks`],
+//! with their scores.
 //!
 //! Simulated: PickCoin (coin or memory card), GraspNeck, SupportRight, SupportLeft, ReachRight,
-//! PeelRight. Every other subtask returns [`SimError::UnsupportedSubtask`].
+//! PeelRight, Reposition, ReachLeft, PeelLeft. Every other subtask returns
+//! [`SimError::UnsupportedSubtask`].
 
 use crate::error::SimError;
 use crate::objects::{self, Banana, BananaShape, ThinKind};
+use crate::peel::StripId;
 use crate::world::{ArmTarget, World, WorldConfig, pose_to_iso};
 use gcda_types::{ArmPose, ArmSide, ArmState, Bimanual, HardToReachCase, SubtaskId, TaskId};
 use rand::{Rng, SeedableRng};
@@ -52,9 +55,11 @@ pub struct TaskConfig {
     /// Finger force cap used for PeelRight (and ReachRight's world), newtons: a firm pinch on
     /// the peel (the pulp breaks at 12-16 N of finger press, the peel does not crush).
     pub peel_grip_force_n: f32,
-    /// ReachRight's hard-to-reach case (`None`: a normal demonstration). Other subtasks ignore it.
+    /// ReachRight's or ReachLeft's hard-to-reach case (`None`: a normal demonstration). Other
+    /// subtasks ignore it.
     pub case: Option<HardToReachCase>,
-    /// ReachRight/PeelRight: draw the banana (shape, pose, strips, tear thresholds, cloth,
+    /// The peeling subtasks (ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft): draw the
+    /// banana (shape, pose, Reposition's roll, strips, tear thresholds, cloth,
     /// distractors) from this seed instead of the episode seed, so that several episodes share
     /// one banana (the paper repeats non-destructive subtasks 10-20 times per banana); the hand
     /// start, the expert and the actuation still follow the episode seed.
@@ -106,9 +111,10 @@ pub struct TaskSetup {
     /// The arm whose end-effector decides the global/local boundary.
     pub effective_arm: ArmSide,
     /// The finger of `effective_arm` that is the effective end-effector (ReachRight: the upper
-    /// finger), by index into [`World::finger_colliders`]; `None`: the tool-centre point.
+    /// finger, ReachLeft: the lower one), by index into [`World::finger_colliders`]; `None`: the
+    /// tool-centre point.
     pub effective_finger: Option<usize>,
-    /// The hard-to-reach case of this start state (`Normal` for all but ReachRight's cases).
+    /// The hard-to-reach case of this start state (`Normal` for all but Reach*'s cases).
     pub case: HardToReachCase,
 }
 
@@ -396,6 +402,60 @@ fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The banana in the left hand (GraspNeck and the peeling subtasks)
+
+/// The ranges of the left hand's start pose when it holds the banana (the state after PickUp):
+/// tool pointing to the right (`+x`, yaw drawn in `[-yaw_rad, yaw_rad]`), fingers closing along
+/// `y`, gripper at 0.5, position drawn uniformly in the box. One draw takes four numbers from
+/// the stream, in this order: yaw, x, y, z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct HeldBananaHand {
+    /// Largest yaw of the hand off `+x`, radians.
+    pub yaw_rad: f32,
+    /// Position range per axis, metres.
+    pub x_m: [f32; 2],
+    /// See `x_m`.
+    pub y_m: [f32; 2],
+    /// See `x_m`.
+    pub z_m: [f32; 2],
+}
+
+impl HeldBananaHand {
+    /// GraspNeck: the banana as PickUp leaves it, spread over the work area.
+    pub const GRASP_NECK: HeldBananaHand = HeldBananaHand {
+        yaw_rad: 0.25,
+        x_m: [-0.10, -0.04],
+        y_m: [0.02, 0.10],
+        z_m: [0.10, 0.14],
+    };
+
+    /// The peeling subtasks (after Push* moved the neck 30 mm to the left): a narrower range a
+    /// little further left, so that the right hand reaches the peels with room to pull.
+    pub const PEELING: HeldBananaHand = HeldBananaHand {
+        yaw_rad: 0.2,
+        x_m: [-0.12, -0.07],
+        y_m: [0.02, 0.08],
+        z_m: [0.10, 0.13],
+    };
+
+    /// Draws the left hand's start state.
+    pub fn draw(&self, rng: &mut ChaCha8Rng) -> ArmState {
+        let hold_yaw: f32 = rng.random_range(-self.yaw_rad..self.yaw_rad);
+        let left_rot = Rotation::from_rotation_z(hold_yaw)
+            * Rotation::from_mat3(&Matrix::from_cols(Vector::Y, Vector::Z, Vector::X));
+        let left_pos = Vector::new(
+            rng.random_range(self.x_m[0]..self.x_m[1]),
+            rng.random_range(self.y_m[0]..self.y_m[1]),
+            rng.random_range(self.z_m[0]..self.z_m[1]),
+        );
+        ArmState {
+            pose: pose_of(left_pos, left_rot),
+            gripper: 0.5,
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // GraspNeck
 
 struct GraspNeckExpert {
@@ -497,18 +557,8 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
     let table = objects::random_table(&mut rng);
     let shape = BananaShape::random(&mut rng);
     // Left hand holds the banana (the state after PickUp), tool pointing to the right.
-    let hold_yaw: f32 = rng.random_range(-0.25..0.25);
-    let left_rot = Rotation::from_rotation_z(hold_yaw)
-        * Rotation::from_mat3(&Matrix::from_cols(Vector::Y, Vector::Z, Vector::X));
-    let left_pos = Vector::new(
-        rng.random_range(-0.10..-0.04),
-        rng.random_range(0.02..0.10),
-        rng.random_range(0.10..0.14),
-    );
-    let left0 = ArmState {
-        pose: pose_of(left_pos, left_rot),
-        gripper: 0.5,
-    };
+    let left0 = HeldBananaHand::GRASP_NECK.draw(&mut rng);
+    let left_pos = Vector::from_array(left0.pose.position_m);
     let right0 = ArmState {
         pose: tool_down(
             [
@@ -792,8 +842,11 @@ pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> R
         (TaskId::Banana, SubtaskId::GraspNeck) => setup_grasp_neck(seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportLeft) => setup_support(ArmSide::Left, seed, cfg),
-        (TaskId::Banana, SubtaskId::ReachRight) => peel_tasks::setup_reach_right(seed, cfg),
-        (TaskId::Banana, SubtaskId::PeelRight) => peel_tasks::setup_peel_right(seed, cfg),
+        (TaskId::Banana, SubtaskId::ReachRight) => peel_tasks::setup_reach(StripId::Right, seed, cfg),
+        (TaskId::Banana, SubtaskId::PeelRight) => peel_tasks::setup_peel(StripId::Right, seed, cfg),
+        (TaskId::Banana, SubtaskId::Reposition) => peel_tasks::setup_reposition(seed, cfg),
+        (TaskId::Banana, SubtaskId::ReachLeft) => peel_tasks::setup_reach(StripId::Left, seed, cfg),
+        (TaskId::Banana, SubtaskId::PeelLeft) => peel_tasks::setup_peel(StripId::Left, seed, cfg),
         _ => Err(SimError::UnsupportedSubtask {
             subtask: subtask.name(),
             task: task.name(),
@@ -853,8 +906,11 @@ pub fn score(subtask: SubtaskId, world: &World) -> f32 {
                 .is_some_and(|b| (b.rotation() * Vector::Z).z > 0.97);
             if touch && upright { 1.0 } else { 0.0 }
         }
-        SubtaskId::ReachRight => peel_tasks::score_reach_right(world),
-        SubtaskId::PeelRight => peel_tasks::score_peel(world, crate::peel::StripId::Right),
+        SubtaskId::ReachRight => peel_tasks::score_reach(world, StripId::Right),
+        SubtaskId::PeelRight => peel_tasks::score_peel(world, StripId::Right),
+        SubtaskId::Reposition => peel_tasks::score_reposition(world),
+        SubtaskId::ReachLeft => peel_tasks::score_reach(world, StripId::Left),
+        SubtaskId::PeelLeft => peel_tasks::score_peel(world, StripId::Left),
         _ => 0.0,
     }
 }

@@ -485,6 +485,59 @@ impl World {
         })
     }
 
+    /// Re-places arm `side`, before the first tick, at the inverse-kinematics branch of its
+    /// current tool pose with the elbow highest: the upper arm raised towards the target and
+    /// the forearm reaching down to the wrist (the base joint's branch is kept; among those the
+    /// wrist is chosen as in [`World::new`]). Draws nothing from the noise
+    /// stream, so the rest of the episode stays reproducible.
+    ///
+    /// [`World::new`] keeps the branch with wrist 1 highest, which for a tool pointing down
+    /// raises the forearm and hangs the wrist links below the flange; for targets far across
+    /// the table (ReachLeft's left flap) those links sweep through the work and the nearest-
+    /// branch path can cross a wrist singularity. Errors after the first tick.
+    pub fn start_elbow_high(&mut self, side: ArmSide) -> Result<(), SimError> {
+        if self.tick != 0 {
+            return Err(SimError::InvalidConfig {
+                field: "start_elbow_high",
+                value: format!("tick {}", self.tick),
+                expected: "before the first tick",
+            });
+        }
+        let pose = self.tool_pose(side);
+        let arm = self.arms.get(side);
+        let target = self.flange_target(arm, &pose);
+        let current = arm.joints;
+        let sols = self
+            .ur5
+            .inverse_all(&target, current[5])
+            .map_err(|reason| SimError::Unreachable { arm: side, reason })?;
+        let mut best: Option<(f64, Joints)> = None;
+        for q in sols {
+            if self.ur5.limits.check(&q).is_err() {
+                continue;
+            }
+            // The same shoulder branch (base joint) as now.
+            let dq1 = (q[0] - current[0]).rem_euclid(std::f64::consts::TAU);
+            if dq1.min(std::f64::consts::TAU - dq1) > 0.5 {
+                continue;
+            }
+            let f = self.ur5.frames(&q);
+            let score = f[2].w_axis.z + 0.5 * (f[4].w_axis.z - f[5].w_axis.z);
+            if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                best = Some((score, q));
+            }
+        }
+        let (_, q) = best.ok_or_else(|| SimError::Unreachable {
+            arm: side,
+            reason: "no solution inside the joint limits".into(),
+        })?;
+        self.arms.get_mut(side).joints = q;
+        let gripper = self.arms.get(side).gripper;
+        self.place_arm(side, &q, true);
+        self.set_finger_targets(side, gripper, true);
+        Ok(())
+    }
+
     fn flange_target(&self, arm: &ArmRig, tool: &ArmPose) -> DMat4 {
         arm.world_from_base.inverse() * pose_to_mat(tool) * tz(-(arm.cfg.tool_length_m as f64))
     }
@@ -614,6 +667,12 @@ impl World {
     /// The two finger colliders of an arm.
     pub fn finger_colliders(&self, side: ArmSide) -> [ColliderHandle; 2] {
         self.arms.get(side).finger_colliders
+    }
+
+    /// The stereo gaze that fixates `point_m` (world frame, metres): its projection into both
+    /// eyes' raw images; `None` when it is behind the camera.
+    pub fn gaze_at(&self, point_m: [f32; 3]) -> Option<gcda_types::Gaze> {
+        self.rig.project_gaze(Vector::from_array(point_m))
     }
 
     /// The centre of finger `k`'s pad face at its tip (the point of the finger that touches:

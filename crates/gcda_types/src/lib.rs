@@ -22,7 +22,7 @@ pub mod vision;
 pub use arm::{ArmSide, Bimanual};
 pub use error::TypesError;
 pub use robot::{Clock, Command, ManualClock, Robot, RobotError, SystemClock};
-pub use sensors::{ForceTorque, Gaze, Observation, RgbImage, StereoImage};
+pub use sensors::{ForceTorque, Gaze, Observation, RgbImage, StereoImage, linear_taps};
 pub use state::{Action, ArmAction, ArmPose, ArmState, BimanualState, wrap_angle_rad};
 pub use subtask::{
     ActionType, ActionTypeLabel, AnnotationProvenance, BoundaryCriterion, EndCondition, HardToReachCase,

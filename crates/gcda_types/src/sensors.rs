@@ -161,8 +161,8 @@ impl RgbImage {
         out
     }
 
-    /// Downscales by area averaging (box filter) to `width x height`, the way a camera's raw image
-    /// becomes the global image. Exact when the factors are integers (1280x720 -> 128x72,
+    /// Downscales by area averaging (box filter) to `width x height` (contact sheets, pictures;
+    /// the global image is [`Self::resize_linear`]). Exact when the factors are integers (1280x720 -> 128x72,
     /// 512x288 -> 128x72); otherwise each output pixel averages the source pixels whose centres fall
     /// inside it.
     pub fn resize_area(&self, width: u32, height: u32) -> RgbImage {
@@ -201,10 +201,54 @@ impl RgbImage {
         out
     }
 
+    /// Bilinear downscale to `width x height` with half-pixel centres — OpenCV's `INTER_LINEAR`,
+    /// the default of `cv2.resize` — the way a camera's raw image becomes the global image (the
+    /// paper: "resized into a 128x72 global image"). Each output pixel blends the 2x2 source
+    /// pixels around its centre ([`linear_taps`]); at the even integer factors of the presets
+    /// (1280x720 -> 128x72, 512x288 -> 128x72) that is the mean of each block's central 2x2.
+    pub fn resize_linear(&self, width: u32, height: u32) -> RgbImage {
+        let mut out = RgbImage::black(width, height);
+        if width == 0 || height == 0 || self.width == 0 || self.height == 0 {
+            return out;
+        }
+        let xs = linear_taps(self.width, width);
+        let ys = linear_taps(self.height, height);
+        let at = |x: u32, y: u32, k: usize| f32::from(self.data[((y * self.width + x) * 3) as usize + k]);
+        for (oy, &(y0, y1, wy)) in ys.iter().enumerate() {
+            for (ox, &(x0, x1, wx)) in xs.iter().enumerate() {
+                let i = (oy * width as usize + ox) * 3;
+                for k in 0..3 {
+                    let top = at(x0, y0, k) * (1.0 - wx) + at(x1, y0, k) * wx;
+                    let bottom = at(x0, y1, k) * (1.0 - wx) + at(x1, y1, k) * wx;
+                    out.data[i + k] = (top * (1.0 - wy) + bottom * wy).round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        out
+    }
+
     /// True when every byte is zero (a dead camera frame).
     pub fn is_all_zero(&self) -> bool {
         self.data.iter().all(|&b| b == 0)
     }
+}
+
+/// The source taps of [`RgbImage::resize_linear`] along one axis: for each of the `n_out`
+/// output pixels, the two source pixels `(a, b)` it blends and the weight of `b`. Public so that
+/// a renderer can produce exactly the source pixels a resize will read (`gcda_sim` renders only
+/// those for its global images).
+pub fn linear_taps(n_in: u32, n_out: u32) -> Vec<(u32, u32, f32)> {
+    let scale = f64::from(n_in) / f64::from(n_out.max(1));
+    let last = n_in.saturating_sub(1);
+    (0..n_out)
+        .map(|o| {
+            let src = ((f64::from(o) + 0.5) * scale - 0.5).max(0.0);
+            let a = (src.floor() as u32).min(last);
+            let b = (a + 1).min(last);
+            let w = if a == b { 0.0 } else { (src - f64::from(a)) as f32 };
+            (a, b, w)
+        })
+        .collect()
 }
 
 /// A stereo pair of images.
@@ -253,6 +297,24 @@ mod tests {
         assert_eq!(r.pixel(0, 0), Some([2, 2, 7]));
         assert_eq!(r.pixel(1, 0), Some([6, 2, 7]));
         assert_eq!(img.resize_area(8, 4), img);
+    }
+
+    #[test]
+    fn resize_linear_blends_the_central_pixels_like_opencv() {
+        let img = ramp(8, 4);
+        // 8 -> 2: source centre 4 * o + 1.5, i.e. pixels (1, 2) and (5, 6) with weight 0.5.
+        assert_eq!(linear_taps(8, 2), vec![(1, 2, 0.5), (5, 6, 0.5)]);
+        let r = img.resize_linear(2, 1);
+        // x: mean of 1 and 2 = 1.5 -> 2; of 5 and 6 -> 6 (5.5 rounds up); y: rows 1, 2 -> 2.
+        assert_eq!(r.pixel(0, 0), Some([2, 2, 7]));
+        assert_eq!(r.pixel(1, 0), Some([6, 2, 7]));
+        assert_eq!(img.resize_linear(8, 4), img);
+        // A one-pixel dot between the taps is not seen; one on a tap is, at a quarter.
+        let mut dot = RgbImage::black(8, 8);
+        dot.put_pixel(0, 0, [200, 200, 200]);
+        assert_eq!(dot.resize_linear(2, 2).pixel(0, 0), Some([0, 0, 0]));
+        dot.put_pixel(1, 1, [200, 200, 200]);
+        assert_eq!(dot.resize_linear(2, 2).pixel(0, 0), Some([50, 50, 50]));
     }
 
     #[test]

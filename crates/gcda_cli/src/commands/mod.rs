@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod dataset;
+pub mod oracle;
 pub mod quickstart;
 pub mod rollout;
 pub mod run;

@@ -6,7 +6,7 @@
 //! (gaze, global, local, ATC), run closed-loop trials of Algorithm 1 with them, and write
 //! `report.md` with the score table. Every stage resumes: run it again after a kill.
 
-use crate::commands::run::{TrialOptions, closed_loop_trials, score_table};
+use crate::commands::run::{TrialOptions, closed_loop_trials, gaze_error_line, score_table};
 use crate::commands::sim::{ReplayMode, collect, render_scene, replay};
 use anyhow::Context;
 use clap::Args;
@@ -149,10 +149,14 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             trace: Some(&traces),
             record: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
+            oracle_gaze: false,
         },
     )?;
     let trials_s = t_trials.elapsed().as_secs_f64();
-    let table = score_table(task, &trials);
+    let mut table = score_table(task, &trials);
+    if let Some(line) = gaze_error_line(&trials, &preset) {
+        table.push_str(&format!("\n{line}.\n"));
+    }
     print!("{table}");
     let json = serde_json::to_vec_pretty(&trials)?;
     std::fs::write(args.out.join("trials.json"), json).context("writing trials.json")?;
@@ -219,7 +223,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     if !trials.is_empty() {
         let _ = writeln!(
             md,
-            "The first trial: the hand's offset from the coin per axis (shaded: local actions; dots: the predicted goal) and the gripper.\n\n![trial 0](traces/trial_000.svg)\n"
+            "The first trial: the hand's offset from the coin per axis (shaded: local actions; dots: the predicted goal), the gripper, and the predicted gaze's distance from the coin's projection.\n\n![trial 0](traces/trial_000.svg)\n"
         );
     }
     for f in &files {

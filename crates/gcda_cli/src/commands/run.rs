@@ -1,13 +1,14 @@
 //! `gcda run --sim`: Algorithm 1 with trained networks on the built-in simulator, scored by the
 //! simulator's scorer (the paper's appendix criteria), one line per trial and a score table.
 
+use super::oracle::{GazeSlot, OracleGazeProvider};
 use super::rollout::rollout_episodes;
 use super::trace_plot::{TracePoint, write_trace_svg};
 use anyhow::{Context, bail};
 use clap::Args;
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_policy::deploy::TrainedProvider;
-use gcda_runtime::{ControllerConfig, PushConfig, Status, TaskController, run_task};
+use gcda_runtime::{ControllerConfig, PolicyProvider, PushConfig, Status, TaskController, run_task};
 use gcda_sim::{CollectConfig, SimRobot};
 use gcda_types::{
     Clock, Command, ManualClock, Observation, Robot, RobotError, SubtaskId, TaskId, VisionPreset,
@@ -59,6 +60,11 @@ pub struct RunArgs {
     /// Give up on a subtask after this many ticks (5 Hz).
     #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps)]
     pub max_steps: usize,
+    /// Diagnostic: replace the gaze predictor by the simulator's eye tracker fixating the task's
+    /// target (coin, banana neck), to tell gaze failures from action-network failures. Scores
+    /// measured this way are not the method's.
+    #[arg(long)]
+    pub oracle_gaze: bool,
 }
 
 /// What [`closed_loop_trials`] runs and writes besides its result.
@@ -78,6 +84,9 @@ pub struct TrialOptions<'a> {
     pub record: Option<&'a std::path::Path>,
     /// Ticks after which a subtask times out.
     pub max_steps: usize,
+    /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
+    /// ([`super::oracle`]).
+    pub oracle_gaze: bool,
 }
 
 /// One subtask of one trial.
@@ -106,6 +115,9 @@ pub struct Trial {
     pub fault: Option<String>,
     /// Safety events over the trial.
     pub safety_events: usize,
+    /// Mean distance (both eyes, raw pixels) of the gaze the controller used from the target's
+    /// projection, over the ticks that had both (`None` when the scene has no target point).
+    pub gaze_error_px: Option<f32>,
 }
 
 /// The simulator shared between the control loop and the scorer; keeps the observations when
@@ -113,9 +125,19 @@ pub struct Trial {
 struct Shared {
     sim: Rc<RefCell<SimRobot>>,
     log: Option<Vec<Observation>>,
-    /// Per observation: the state and the task's target point (for the trace plot).
-    seen: Vec<(gcda_types::BimanualState, Option<[f32; 3]>)>,
+    /// Per observation: the state, the task's target point and its projection into both eyes
+    /// (for the trace plot).
+    seen: Vec<Seen>,
+    /// `--oracle-gaze`: the synthetic operator and where its gaze goes for the controller.
+    oracle: Option<(gcda_sim::gaze::EyeTracker, GazeSlot)>,
 }
+
+/// What the trace keeps of one observation.
+type Seen = (
+    gcda_types::BimanualState,
+    Option<[f32; 3]>,
+    Option<gcda_types::Gaze>,
+);
 
 /// The point the effective hand must reach, from the simulator's scene (for failure analysis only;
 /// the policy never sees it): the thin object's centre, or the middle of the banana's neck.
@@ -134,8 +156,13 @@ fn target_point(world: &gcda_sim::World) -> Option<[f32; 3]> {
 impl Robot for Shared {
     fn observe(&mut self) -> Result<Observation, RobotError> {
         let obs = self.sim.borrow_mut().observe()?;
-        self.seen
-            .push((obs.state, target_point(&self.sim.borrow().world)));
+        let world = &self.sim.borrow().world;
+        let target = target_point(world);
+        let target_gaze = target.and_then(|t| world.gaze_at(t));
+        if let Some((eye, slot)) = &mut self.oracle {
+            slot.set(target.map(|t| eye.sample_at(&world.rig, t)));
+        }
+        self.seen.push((obs.state, target, target_gaze));
         if let Some(log) = &mut self.log {
             log.push(obs.clone());
         }
@@ -160,6 +187,7 @@ pub fn closed_loop_trials(
         trace,
         record,
         max_steps,
+        oracle_gaze,
     } = *options;
     let mut writer = match record {
         Some(dir) => Some(
@@ -206,10 +234,19 @@ pub fn closed_loop_trials(
         let world = gcda_sim::start_world(task, first, s, &cfg)
             .with_context(|| format!("setting up trial {i} (seed {s})"))?;
         let sim = Rc::new(RefCell::new(SimRobot::new(world)));
+        let slot = GazeSlot::default();
+        let oracle = oracle_gaze.then(|| {
+            let mut eye = gcda_sim::gaze::EyeTracker::new(cfg.eye, s ^ 0x0_7ac1e);
+            if let Some(t) = target_point(&sim.borrow().world) {
+                eye.sample_at(&sim.borrow().world.rig, t);
+            }
+            (eye, Rc::clone(&slot))
+        });
         let mut robot = Shared {
             sim: Rc::clone(&sim),
             log: writer.is_some().then(Vec::new),
             seen: Vec::new(),
+            oracle,
         };
         let config = ControllerConfig {
             max_steps,
@@ -219,7 +256,14 @@ pub fn closed_loop_trials(
         let mut clock = ManualClock::default();
         let _ = clock.now();
         let mut scores = vec![];
-        let run = run_task(&mut robot, &mut clock, &mut controller, provider, &mut |r| {
+        let mut oracle_provider;
+        let policies: &mut dyn PolicyProvider = if oracle_gaze {
+            oracle_provider = OracleGazeProvider::new(provider, slot);
+            &mut oracle_provider
+        } else {
+            provider
+        };
+        let run = run_task(&mut robot, &mut clock, &mut controller, policies, &mut |r| {
             scores.push(SubtaskScore {
                 subtask: r.subtask,
                 score: gcda_sim::score(r.subtask, &sim.borrow().world),
@@ -245,8 +289,10 @@ pub fn closed_loop_trials(
                     .with_context(|| format!("recording trial {i} (seed {s})"))?;
             }
         }
+        let points = trace_points(&robot.seen, &run.ticks);
+        let errors: Vec<f32> = points.iter().filter_map(|p| p.gaze_error_px).collect();
+        let gaze_error_px = (!errors.is_empty()).then(|| errors.iter().sum::<f32>() / errors.len() as f32);
         if let Some(dir) = trace {
-            let points = trace_points(&robot.seen, &run.ticks);
             let file = dir.join(format!("trial_{i:03}.json"));
             let json = serde_json::json!({
                 "seed": s, "subtasks": &scores, "points": &points, "ticks": &run.ticks,
@@ -274,6 +320,7 @@ pub fn closed_loop_trials(
             subtasks: scores,
             fault: run.robot_fault,
             safety_events,
+            gaze_error_px,
         });
     }
     bar.finish_and_clear();
@@ -283,14 +330,12 @@ pub fn closed_loop_trials(
     Ok(out)
 }
 
-/// The plotted facts of each tick: the effective arm's hand, gripper, target and predicted goal.
-fn trace_points(
-    seen: &[(gcda_types::BimanualState, Option<[f32; 3]>)],
-    ticks: &[gcda_runtime::TaskTick],
-) -> Vec<TracePoint> {
+/// The plotted facts of each tick: the effective arm's hand, gripper, target, predicted goal and
+/// the predicted gaze's distance from the target's projection.
+fn trace_points(seen: &[Seen], ticks: &[gcda_runtime::TaskTick]) -> Vec<TracePoint> {
     seen.iter()
         .zip(ticks)
-        .map(|((state, target), tick)| {
+        .map(|((state, target, target_gaze), tick)| {
             let arm = tick
                 .subtask
                 .and_then(|s| s.spec().effective_arm)
@@ -304,6 +349,10 @@ fn trace_points(
                     .and_then(|r| r.predicted_goal)
                     .map(|g| g.get(arm).pose.position_m),
                 action_type: report.map(|r| r.action_type),
+                gaze_error_px: report
+                    .and_then(|r| r.gaze)
+                    .zip(*target_gaze)
+                    .map(|(g, t)| g.error_px(&t)),
             }
         })
         .collect()
@@ -334,6 +383,22 @@ pub fn score_table(task: TaskId, trials: &[Trial]) -> String {
     md
 }
 
+/// One line on the gaze the trials used: the mean over trials of each trial's mean distance from
+/// the target's projection, in raw pixels and as a share of the raw width (`None` without targets).
+pub fn gaze_error_line(trials: &[Trial], preset: &VisionPreset) -> Option<String> {
+    let e: Vec<f32> = trials.iter().filter_map(|t| t.gaze_error_px).collect();
+    if e.is_empty() {
+        return None;
+    }
+    let mean = e.iter().sum::<f32>() / e.len() as f32;
+    let worst = e.iter().copied().fold(0.0, f32::max);
+    Some(format!(
+        "gaze used in the trials vs the target's projection: mean {mean:.1} px ({:.2}% of the width), worst trial {worst:.1} px, {} trials",
+        100.0 * mean / preset.raw.width as f32,
+        e.len()
+    ))
+}
+
 /// Runs `gcda run`.
 pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     if !args.sim {
@@ -352,6 +417,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             trace: args.trace.as_deref(),
             record: args.record.as_deref(),
             max_steps: args.max_steps,
+            oracle_gaze: args.oracle_gaze,
         },
     )?;
     for t in &trials {
@@ -379,6 +445,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!("\n{}", score_table(args.task, &trials));
+    if let Some(line) = gaze_error_line(&trials, &args.preset.preset()) {
+        println!("{line}{}", if args.oracle_gaze { " (oracle gaze)" } else { "" });
+    }
     if let Some(dir) = &args.record {
         println!(
             "rollouts recorded in {} (`gcda dataset view {}`)",

@@ -20,6 +20,8 @@ pub struct TracePoint {
     pub goal_m: Option<[f32; 3]>,
     /// Action type used this tick.
     pub action_type: Option<ActionType>,
+    /// Mean distance (both eyes, raw pixels) of the predicted gaze from the target's projection.
+    pub gaze_error_px: Option<f32>,
 }
 
 const AXES: [(&str, RGBColor); 3] = [
@@ -35,10 +37,11 @@ pub fn write_trace_svg(
     points: &[TracePoint],
     closed_threshold: f32,
 ) -> Result<(), String> {
-    let root = SVGBackend::new(path, (900, 620)).into_drawing_area();
+    let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
     let err = |e: &dyn std::fmt::Display| e.to_string();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let (top, bottom) = root.split_vertically(430);
+    let (bottom, gaze_area) = bottom.split_vertically(190);
     let n = points.len().max(2) as f64;
     let offset = |p: [f32; 3], t: [f32; 3], k: usize| 1000.0 * f64::from(p[k] - t[k]);
     let mut lo = -10.0f64;
@@ -122,7 +125,6 @@ pub fn write_trace_svg(
         .build_cartesian_2d(0f64..n, -0.05f64..1.05)
         .map_err(|e| err(&e))?;
     grip.configure_mesh()
-        .x_desc("tick (5 Hz); shaded: local action")
         .y_desc("gripper")
         .draw()
         .map_err(|e| err(&e))?;
@@ -140,6 +142,31 @@ pub fn write_trace_svg(
             .enumerate()
             .map(|(i, p)| (i as f64 + 0.5, f64::from(p.gripper))),
         BLACK.stroke_width(2),
+    ))
+    .map_err(|e| err(&e))?;
+
+    let gaze_hi = points
+        .iter()
+        .filter_map(|p| p.gaze_error_px)
+        .fold(10.0f32, f32::max)
+        .min(200.0);
+    let mut gaze = ChartBuilder::on(&gaze_area)
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..n, 0f64..f64::from(gaze_hi) * 1.05)
+        .map_err(|e| err(&e))?;
+    gaze.configure_mesh()
+        .x_desc("tick (5 Hz); shaded: local action")
+        .y_desc("gaze - target (px)")
+        .draw()
+        .map_err(|e| err(&e))?;
+    gaze.draw_series(LineSeries::new(
+        points.iter().enumerate().filter_map(|(i, p)| {
+            p.gaze_error_px
+                .map(|e| (i as f64 + 0.5, f64::from(e.min(gaze_hi))))
+        }),
+        RGBColor(148, 103, 189).stroke_width(2),
     ))
     .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))

@@ -1,37 +1,55 @@
-//! ReachRight and PeelRight: the banana after PeelNeck, its right peel opened into a flap.
+//! The peeling subtasks after PeelNeck: ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft.
 //!
-//! # Start state (both)
+//! # Start states
 //! The banana hangs in the left hand as after PickUp (shape and grip vary as in GraspNeck), about
 //! upright. The neck and its strip were peeled before the episode (the neck collider is gone and
 //! the pale pulp under the neck strip shows); the right and left strips are on the banana, each
 //! four segments from just below the neck to 40 % of its length, their top segments opened into
 //! flaps (see [`crate::peel`]). The right strip faces the robot and the camera, the left one faces
-//! away. The hand starts 0.3-0.4 m away, tool down (normal case), or already at the flap but 2-4 cm
-//! to its left or right in the left camera image, 2.5 mm clear of the flap's plane (the
-//! hard-to-reach cases, [`HardToReachCase`]: the paper's "missed the target peel").
+//! away.
+//! - ReachRight: the right hand starts 0.3-0.4 m away, tool down (normal case), or already at the
+//!   flap but 2-4 cm to its left or right in the left camera image, 2.5 mm clear of the flap's
+//!   plane (the hard-to-reach cases, [`HardToReachCase`]: the paper's "missed the target peel").
+//! - PeelRight: the end state of the ReachRight expert on the same seed (run unrecorded).
+//! - Reposition: the right strip has been peeled off (PeelRight; only its pulp shows), the right
+//!   hand is parked away as in ReachRight; the left hand still holds the banana upright.
+//! - ReachLeft: the state after Reposition: the right strip is gone and the left hand has rolled
+//!   the banana about its tool axis by 80-100 degrees and raised it 5-8 cm (see [`Repose`]), so
+//!   the banana lies about horizontally, its neck towards the robot, and the left strip faces up
+//!   (and the camera). The right hand starts as in ReachRight, with the same hard-to-reach cases.
+//! - PeelLeft: the end state of the ReachLeft expert on the same seed (run unrecorded).
 //!
 //! # Geometry of the reach (paper-silent, chosen so that the paper's naming holds)
 //! The hand reaches along the flap, the tool axis pointing down the flap into the gap between
 //! flap and pulp, its closing axis along the flap's normal: finger 0 slides between flap and
-//! pulp, finger 1 stays outside. The flap opens upwards and towards the robot, away from the
-//! pulp, so the tool points down and away from the robot and finger 0 (on the pulp side) is the
-//! *upper* finger, the paper's effective end-effector of ReachRight. The goal puts finger 0's pad
-//! on the flap's inner face, 5-7 mm below its top edge (the peel/pulp border), resting on it.
+//! pulp, finger 1 stays outside. In ReachRight the flap opens upwards and towards the robot, away
+//! from the pulp, so the tool points down and away from the robot and finger 0 (on the pulp side)
+//! is the *upper* finger, the paper's effective end-effector of ReachRight. In ReachLeft the strip
+//! faces up, the flap opens upwards away from the pulp below it, and finger 0 is the *lower*
+//! finger, the paper's effective end-effector of ReachLeft ("the lower end-effector"). The goal
+//! puts finger 0's pad on the flap's inner face, 5-7 mm below its top edge (the peel/pulp border),
+//! resting on it.
 //!
 //! # Scores (appendix "Scoring criteria", tolerances are ours)
-//! - ReachRight: 1 if the upper finger's pad tip is within [`BORDER_TOLERANCE_M`] of the border
-//!   point and touches the flap, the flap is still on the strip and the pulp is intact; else 0.
-//! - PeelRight: 1 if every segment of the right strip has come off the pulp; 0.5 if the strip
+//! - ReachRight / ReachLeft: 1 if the effective (upper / lower) finger's pad tip is within
+//!   [`BORDER_TOLERANCE_M`] of the border point and touches the flap, the flap is still on the
+//!   strip and the pulp is intact; else 0.
+//! - PeelRight / PeelLeft: 1 if every segment of the strip has come off the pulp; 0.5 if the strip
 //!   peeled or tore but its bottom is still attached; 0 if nothing tore or the pulp broke.
+//! - Reposition (not scored in the paper, "an evaluation metric would be ambiguous"; ours follows
+//!   its purpose, "so that the right hand can reach the left peel"): 1 if the right arm can reach
+//!   ReachLeft's goal at the left flap (the IK has a solution), the left strip faces up (its
+//!   normal within 60 degrees of `+z`) and the camera, the banana touches neither the table nor
+//!   an object, and the left strip and the pulp are intact; else 0.
 
 use super::{
-    Approach, ExpertCommand, Phase, TaskConfig, TaskSetup, clamp_norm, hold, pose_of, random_approach,
-    tool_down, touching,
+    Approach, ExpertCommand, HeldBananaHand, Phase, TaskConfig, TaskSetup, clamp_norm, hold, pose_of,
+    random_approach, tool_down, touching,
 };
 use crate::error::SimError;
 use crate::objects::{self, BananaShape};
 use crate::peel::{self, PeelStrip, StripId, StripSpec, TearStrength};
-use crate::world::{ArmTarget, World, WorldConfig};
+use crate::world::{ArmTarget, World, WorldConfig, pose_to_iso};
 use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,6 +62,9 @@ use rapier3d::prelude::*;
 pub const BORDER_TOLERANCE_M: f32 = 0.008;
 /// The effective finger of ReachRight: finger 0 (tool `-x`), the upper one at the goal.
 pub const REACH_RIGHT_FINGER: usize = 0;
+/// The effective finger of ReachLeft: finger 1 (tool `+x`), the one between flap and pulp, which
+/// with the left strip facing up is the lower one at the goal.
+pub const REACH_LEFT_FINGER: usize = 1;
 /// Gripper command while reaching: pads 10.5 mm apart, the flap (5 mm) fits between them.
 const REACH_GRIPPER: f32 = 0.85;
 
@@ -72,24 +93,25 @@ struct BananaStart {
     pulp_crush_n: f32,
     distractor_rng: ChaCha8Rng,
     n_distractors: usize,
+    /// The Reposition of this banana (its own stream: drawing it changes nothing above).
+    repose: Repose,
+}
+
+impl BananaStart {
+    /// The left hand's state at `stage` (rolled after Reposition).
+    fn left_at(&self, stage: Stage) -> ArmState {
+        match stage {
+            Stage::LeftPeel => self.repose.apply(&self.left0),
+            Stage::RightPeel | Stage::BeforeReposition => self.left0,
+        }
+    }
 }
 
 fn banana_start(seed: u64, cfg: &TaskConfig) -> BananaStart {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xba7a_7ee1);
     let table = objects::random_table(&mut rng);
     let shape = BananaShape::random(&mut rng);
-    let hold_yaw: f32 = rng.random_range(-0.2..0.2);
-    let left_rot = Rotation::from_rotation_z(hold_yaw)
-        * Rotation::from_mat3(&Matrix::from_cols(Vector::Y, Vector::Z, Vector::X));
-    let left_pos = Vector::new(
-        rng.random_range(-0.12..-0.07),
-        rng.random_range(0.02..0.08),
-        rng.random_range(0.10..0.13),
-    );
-    let left0 = ArmState {
-        pose: pose_of(left_pos, left_rot),
-        gripper: 0.5,
-    };
+    let left0 = HeldBananaHand::PEELING.draw(&mut rng);
     let bend = shape.length_m / shape.curvature_radius_m;
     // Top tilt = bend - lean, towards +x (the banana about upright, as in GraspNeck).
     let tilt = rng.random_range(-0.15..0.15);
@@ -133,16 +155,100 @@ fn banana_start(seed: u64, cfg: &TaskConfig) -> BananaStart {
         pulp_crush_n,
         distractor_rng: ChaCha8Rng::seed_from_u64(rng.random()),
         n_distractors,
+        repose: Repose::random(seed),
     }
 }
 
-/// Builds the world of a banana start with the right hand at `right0`.
-fn build_world(b: &BananaStart, right0: ArmState, seed: u64, cfg: &TaskConfig) -> Result<World, SimError> {
+/// How far the peeling has got at the start of a subtask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    /// After PeelNeck: ReachRight and PeelRight.
+    RightPeel,
+    /// After PeelRight (the right strip is gone), the banana still upright: Reposition.
+    BeforeReposition,
+    /// After Reposition (the right strip is gone, the banana rolled): ReachLeft and PeelLeft.
+    LeftPeel,
+}
+
+impl Stage {
+    /// The stage a reach or peel of strip `id` starts from.
+    fn of_strip(id: StripId) -> Stage {
+        if id == StripId::Left {
+            Stage::LeftPeel
+        } else {
+            Stage::RightPeel
+        }
+    }
+}
+
+/// The left hand's Reposition: a roll about its own tool axis (which points to the right, so the
+/// roll turns the upright banana over towards the robot) and a lift, drawn from the banana's own
+/// stream (so [`TaskConfig::banana_seed`] shares it between ReachLeft episodes).
+///
+/// Paper-silent; chosen so that the left strip, which faces away at the start, faces up and
+/// towards the camera with its flap opening towards the right hand: a roll of 80-100 degrees is
+/// the UR5's last wrist joint alone, the banana is rotated, never re-grasped (the paper: "the
+/// banana is rotated rather than re-grasped"), and with the strip on top the finger between flap
+/// and pulp is the lower one, as the paper names ReachLeft's effective end-effector. The 5-8 cm
+/// lift keeps the now horizontal banana above objects on the table (at most 8 cm high).
+///
+/// Known limit: a version that also turned the hand to point away from the robot (neck towards
+/// the right hand) tore the left strip at spawn for reasons not found yet (see the README).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Repose {
+    /// Roll about the left tool's `z` axis after the turn, radians.
+    pub roll_rad: f32,
+    /// Lift of the left hand, metres.
+    pub raise_m: f32,
+    /// Horizontal shift of the left hand, metres.
+    pub shift_m: [f32; 2],
+}
+
+impl Repose {
+    fn random(banana_seed: u64) -> Repose {
+        let mut rng = ChaCha8Rng::seed_from_u64(banana_seed ^ 0x4e90_5e00);
+        Repose {
+            roll_rad: rng.random_range(1.40..1.75),
+            raise_m: rng.random_range(0.05..0.08),
+            shift_m: [rng.random_range(-0.02..0.02), rng.random_range(-0.03..0.0)],
+        }
+    }
+
+    /// The left hand's state after the Reposition of a hand that held the banana at `left0`.
+    fn apply(&self, left0: &ArmState) -> ArmState {
+        let iso = pose_to_iso(&left0.pose);
+        let axis = (iso.rotation * Vector::Z).normalize_or(Vector::X);
+        let rot = Rotation::from_axis_angle(axis, self.roll_rad) * iso.rotation;
+        let pos = iso.translation + Vector::new(self.shift_m[0], self.shift_m[1], self.raise_m);
+        ArmState {
+            pose: pose_of(pos, rot),
+            gripper: left0.gripper,
+        }
+    }
+}
+
+/// Builds the world of a banana start at `stage` with the right hand at `right0`.
+fn build_world(
+    b: &BananaStart,
+    stage: Stage,
+    right0: ArmState,
+    seed: u64,
+    cfg: &TaskConfig,
+) -> Result<World, SimError> {
     let wcfg = WorldConfig {
         seed: seed ^ 0x5eed_9ee1,
         ..cfg.world
     };
-    let mut world = World::new(wcfg, &Bimanual::new(b.left0, right0), b.table)?;
+    let mut world = World::new(wcfg, &Bimanual::new(b.left_at(stage), right0), b.table)?;
+    if stage == Stage::LeftPeel {
+        // The left flap lies across the table from the right arm: start it elbow high (upper arm
+        // raised, forearm reaching down to the wrist) instead of `World::new`'s wrist-high branch,
+        // whose wrist links hang below the flange and sweep through the banana and its strip on
+        // the way, and whose nearest-branch path to the flap can cross a wrist singularity
+        // (measured, 50 episodes of seed 7007: all 3 ReachLeft failures were links or the palm
+        // hitting the banana or the strip; none with this start).
+        world.start_elbow_high(ArmSide::Right)?;
+    }
     // Pinching a peel between two dynamic fingers is a dynamic-dynamic contact: rapier's default
     // softness for those (30 Hz) lets 2.5 N push a pad millimetres into the peel and through it;
     // 150 Hz keeps the 6 N pinch about 1 mm deep in the 5 mm peel.
@@ -151,9 +257,21 @@ fn build_world(b: &BananaStart, right0: ArmState, seed: u64, cfg: &TaskConfig) -
     world.set_gripper_max_force(ArmSide::Right, cfg.peel_grip_force_n);
     let banana_rot = Rotation::from_rotation_z(b.yaw) * Rotation::from_rotation_y(-b.lean);
     let left_iso = world.tool_iso(ArmSide::Left);
-    let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
-    let (grip_local, _) = b.shape.axis_at(b.grip_frac * b.shape.length_m);
-    let banana_pose = Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot);
+    let banana_pose = match stage {
+        Stage::RightPeel => {
+            let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
+            let (grip_local, _) = b.shape.axis_at(b.grip_frac * b.shape.length_m);
+            Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot)
+        }
+        Stage::BeforeReposition | Stage::LeftPeel => {
+            // The same grip as in the upright hold, carried along by the (repositioned) hand.
+            let hold = pose_to_iso(&b.left0.pose);
+            let grip_world = hold.translation - (hold.rotation * Vector::Z) * 0.015;
+            let (grip_local, _) = b.shape.axis_at(b.grip_frac * b.shape.length_m);
+            let upright = Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot);
+            left_iso * (hold.inverse() * upright)
+        }
+    };
     let mut banana = objects::add_banana(&mut world.physics, &b.shape, banana_pose);
     // The neck was peeled with its strip (PeelNeck): remove it.
     world.physics.remove_collider(banana.neck);
@@ -169,27 +287,48 @@ fn build_world(b: &BananaStart, right0: ArmState, seed: u64, cfg: &TaskConfig) -
             .contacts_enabled(false),
     );
     for spec in &b.strips {
-        let strip = peel::add_strip(&mut world.physics, banana.body, &b.shape, spec);
+        let mut spec = *spec;
+        if stage != Stage::RightPeel && spec.id == StripId::Right {
+            // PeelRight has torn the right strip off: only its pulp shows.
+            spec.present = false;
+        }
+        let strip = peel::add_strip(&mut world.physics, banana.body, &b.shape, &spec);
         world.scene.strips.push(strip);
     }
-    world.scene.banana = Some(banana);
     let lp = b.left0.pose.position_m;
-    let avoid = [[lp[0], lp[1]], [0.25, -0.05], [-0.32, -0.05]];
+    let mut avoid = vec![[lp[0], lp[1]], [0.25, -0.05], [-0.32, -0.05]];
+    if stage != Stage::RightPeel {
+        // The rolled banana lies about horizontally (before Reposition: will lie): keep objects
+        // from under its length too.
+        let rolled = pose_to_iso(&b.left_at(Stage::LeftPeel).pose) * (left_iso.inverse() * banana_pose);
+        for frac in [0.25, 0.6, 1.0] {
+            let p = rolled.transform_point(b.shape.axis_at(frac * b.shape.length_m).0);
+            avoid.push([p.x, p.y]);
+        }
+    }
+    world.scene.banana = Some(banana);
     let mut drng = b.distractor_rng.clone();
     world.scene.distractors =
         objects::add_distractors(&mut world.physics, b.n_distractors, &avoid, 0.09, &mut drng);
     Ok(world)
 }
 
-/// The right strip of the world.
-fn right_strip(world: &World) -> Option<&PeelStrip> {
-    world.scene.strip(StripId::Right)
+/// The strip `id` of the world.
+fn strip_of(world: &World, id: StripId) -> Option<&PeelStrip> {
+    world.scene.strip(id)
 }
 
-/// Grasp frame at the flap: tool `z` down the flap, tool `x` along the flap's outward normal.
-fn flap_rot(flap: &Pose) -> Rotation {
+/// Grasp frame at the flap of strip `id`: tool `z` down the flap, tool `x` along the flap's
+/// outward normal (ReachRight: finger 0, on tool `-x`, goes between flap and pulp) or against it
+/// (ReachLeft: finger 1 goes between flap and pulp).
+///
+/// Paper-silent: the two fingers are alike, so the choice only decides which finger index is the
+/// effective one and how the wrist turns on the way (with finger 0 between flap and pulp the
+/// ReachLeft expert measured 0.925 over 40 episodes, with finger 1 0.94 over 50).
+fn flap_rot(id: StripId, flap: &Pose) -> Rotation {
     let z = -(flap.rotation * Vector::Z);
-    let x = flap.rotation * Vector::Y;
+    let sign = if id == StripId::Left { -1.0 } else { 1.0 };
+    let x = flap.rotation * Vector::Y * sign;
     let y = z.cross(x);
     Rotation::from_mat3(&Matrix::from_cols(x, y, z)).normalize()
 }
@@ -202,9 +341,10 @@ fn reach_tcp(world: &World, border: Vector, flap: &Pose, depth_m: f32, clear_m: 
     pad + y * world.half_opening_m(ArmSide::Right, gripper)
 }
 
-/// ReachRight's expert: min-jerk approach to a few centimetres out along the flap, then
-/// closed-loop last-inch reaching of finger 0 onto the flap's inner face at the border.
+/// ReachRight's and ReachLeft's expert: min-jerk approach to a few centimetres out along the
+/// flap, then closed-loop last-inch reaching of finger 0 onto the flap's inner face at the border.
 struct ReachExpert {
+    strip: StripId,
     phase: Phase,
     approach: Approach,
     depth_m: f32,
@@ -216,10 +356,12 @@ struct ReachExpert {
 impl ReachExpert {
     /// One closed-loop step towards the reach goal; returns the target and whether it converged.
     fn local_step(&self, world: &World) -> (ArmTarget, bool) {
-        let Some((border, flap)) = right_strip(world).and_then(|s| s.border_in_world(&world.physics)) else {
+        let Some((border, flap)) =
+            strip_of(world, self.strip).and_then(|s| s.border_in_world(&world.physics))
+        else {
             return (self.last, true);
         };
-        let rot = flap_rot(&flap);
+        let rot = flap_rot(self.strip, &flap);
         let z = flap.rotation * Vector::Z;
         let meas = world.tool_iso(ArmSide::Right).translation;
         let press = reach_tcp(world, border, &flap, self.depth_m, -PRESS_M, REACH_GRIPPER);
@@ -260,7 +402,7 @@ impl ReachExpert {
 
 impl super::Expert for ReachExpert {
     fn step(&mut self, world: &World) -> ExpertCommand {
-        let look = right_strip(world)
+        let look = strip_of(world, self.strip)
             .and_then(|s| s.border_in_world(&world.physics))
             .map(|(b, _)| b)
             .unwrap_or(Vector::ZERO);
@@ -303,11 +445,22 @@ impl super::Expert for ReachExpert {
     }
 }
 
-/// The right hand's start: away and tool down (normal), or at the flap but beside it.
-fn reach_setup(seed: u64, cfg: &TaskConfig) -> Result<(World, ReachExpert, HardToReachCase), SimError> {
+/// The right hand's start for a reach of strip `id`: away and tool down (normal), or at the flap
+/// but beside it.
+fn reach_setup(
+    id: StripId,
+    seed: u64,
+    cfg: &TaskConfig,
+) -> Result<(World, ReachExpert, HardToReachCase), SimError> {
     let case = cfg.case.unwrap_or(HardToReachCase::Normal);
     let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7eac_4419);
+    let stage = Stage::of_strip(id);
+    let stream = if id == StripId::Left {
+        0x7eac_1ef7
+    } else {
+        0x7eac_4419
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ stream);
     let far = ArmState {
         pose: tool_down(
             [
@@ -320,16 +473,16 @@ fn reach_setup(seed: u64, cfg: &TaskConfig) -> Result<(World, ReachExpert, HardT
         gripper: 0.0,
     };
     let depth_m = rng.random_range(0.005..0.007);
-    let mut world = build_world(&bstart, far, seed, cfg)?;
+    let mut world = build_world(&bstart, stage, far, seed, cfg)?;
     if case != HardToReachCase::Normal {
         // Where the reach would end, then the same pose 2-4 cm beside the flap, on the side the
         // case names as seen in the left image, 2 mm clear of its plane.
-        let (border, flap) = right_strip(&world)
+        let (border, flap) = strip_of(&world, id)
             .and_then(|s| s.border_in_world(&world.physics))
             .ok_or(SimError::InvalidConfig {
                 field: "case",
                 value: format!("{case:?}"),
-                expected: "a banana with a right strip",
+                expected: "a banana with the target strip",
             })?;
         let goal = reach_tcp(&world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER);
         let across = flap.rotation * Vector::X;
@@ -346,25 +499,27 @@ fn reach_setup(seed: u64, cfg: &TaskConfig) -> Result<(World, ReachExpert, HardT
         };
         let off = across * (sign * rng.random_range(0.02..0.04))
             + (flap.rotation * Vector::Z) * rng.random_range(-0.002..0.004);
-        let rot = Rotation::from_rotation_z(rng.random_range(-0.05..0.05)) * flap_rot(&flap);
+        let rot = Rotation::from_rotation_z(rng.random_range(-0.05..0.05)) * flap_rot(id, &flap);
         let start = ArmState {
             pose: pose_of(goal + off, rot),
             gripper: REACH_GRIPPER,
         };
-        world = build_world(&bstart, start, seed, cfg)?;
+        world = build_world(&bstart, stage, start, seed, cfg)?;
     }
-    let h = Bimanual::new(ArmTarget::from(bstart.left0), hold(&world, ArmSide::Right));
+    let left = ArmTarget::from(bstart.left_at(stage));
+    let h = Bimanual::new(left, hold(&world, ArmSide::Right));
     world.step_tick(&h)?;
     let start = world.tool_iso(ArmSide::Right);
-    let (border, flap) = right_strip(&world)
+    let (border, flap) = strip_of(&world, id)
         .and_then(|s| s.border_in_world(&world.physics))
         .unwrap_or((Vector::ZERO, Pose::IDENTITY));
     let mut expert = ReachExpert {
+        strip: id,
         phase: Phase::Local(0),
         approach: random_approach(&mut rng, start, start, 0.0, 0.0),
         depth_m,
         gain: rng.random_range(0.6..0.85),
-        left: ArmTarget::from(bstart.left0),
+        left,
         last: hold(&world, ArmSide::Right),
     };
     if case == HardToReachCase::Normal {
@@ -377,31 +532,41 @@ fn reach_setup(seed: u64, cfg: &TaskConfig) -> Result<(World, ReachExpert, HardT
                 rng.random_range(-0.005..0.005),
                 rng.random_range(-0.005..0.005),
             );
-        let goal = Pose::from_parts(aim, flap_rot(&flap));
+        let goal = Pose::from_parts(aim, flap_rot(id, &flap));
         expert.approach = random_approach(&mut rng, start, goal, 0.0, REACH_GRIPPER);
         expert.phase = Phase::Approach(0);
     }
     Ok((world, expert, case))
 }
 
-/// ReachRight: see the module doc.
-pub(super) fn setup_reach_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
-    let (world, expert, case) = reach_setup(seed, cfg)?;
+/// ReachRight (`id = Right`) or ReachLeft (`id = Left`): see the module doc.
+pub(super) fn setup_reach(id: StripId, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let (world, expert, case) = reach_setup(id, seed, cfg)?;
     Ok(TaskSetup {
         look_start_m: world.tool_iso(ArmSide::Right).translation,
         world,
         expert: Box::new(expert),
         effective_arm: ArmSide::Right,
-        effective_finger: Some(REACH_RIGHT_FINGER),
+        effective_finger: Some(reach_finger(id)),
         case,
     })
 }
 
-/// PeelRight's expert: close on the flap keeping the pinch centred on it (local), then a
-/// min-jerk pull 3-4 cm out along the flap (the direction the pinch's friction holds; a pull
-/// across the pads would only push the fingers open) followed by 8-11 cm down the banana and away
-/// from it (global).
+/// The effective finger of the reach of strip `id`.
+fn reach_finger(id: StripId) -> usize {
+    if id == StripId::Left {
+        REACH_LEFT_FINGER
+    } else {
+        REACH_RIGHT_FINGER
+    }
+}
+
+/// PeelRight's and PeelLeft's expert: close on the flap keeping the pinch centred on it (local),
+/// then a min-jerk pull 3-4 cm out along the flap (the direction the pinch's friction holds; a
+/// pull across the pads would only push the fingers open) followed by 8-11 cm down the banana
+/// (towards its bottom) and away from it (global).
 struct PeelExpert {
+    strip: StripId,
     phase: Phase,
     depth_m: f32,
     out_len_m: f32,
@@ -410,13 +575,19 @@ struct PeelExpert {
     pull_out: f32,
     pull_ticks: usize,
     pull: Option<[Approach; 2]>,
+    /// Hold the closed pinch one more tick before the pull (PeelRight). PeelLeft starts pulling
+    /// at the tick the gripper is closed: paper-silent; every held tick adds actuation noise and
+    /// creep to a rigid 6 N pinch on a flap hinged at a joint that tears at 1-1.7 N of shear; in a
+    /// trial (8 episodes of seed 6006) the held tick tore the first link in 2 episodes (score
+    /// 0.5) that peel fully without it. PeelRight keeps it (its episodes stay as they were).
+    hold_closed: bool,
     left: ArmTarget,
     last: ArmTarget,
 }
 
 impl super::Expert for PeelExpert {
     fn step(&mut self, world: &World) -> ExpertCommand {
-        let strip = right_strip(world);
+        let strip = strip_of(world, self.strip);
         let border = strip.and_then(|s| s.border_in_world(&world.physics));
         let look = border.map(|(b, _)| b).unwrap_or(Vector::ZERO);
         let mut done = false;
@@ -442,13 +613,20 @@ impl super::Expert for PeelExpert {
                             pad + y * ht
                         };
                         ArmTarget {
-                            pose: pose_of(tcp, flap_rot(&flap)),
+                            pose: pose_of(tcp, flap_rot(self.strip, &flap)),
                             gripper: g,
                         }
                     }
                     None => self.last,
                 };
-                self.phase = if k >= CLOSE.len() {
+                // PeelRight holds the closed pinch one more tick; PeelLeft pulls right away (see
+                // `PeelExpert::hold_closed`).
+                let end = if self.hold_closed {
+                    CLOSE.len()
+                } else {
+                    CLOSE.len() - 1
+                };
+                self.phase = if k >= end {
                     Phase::Lift(0)
                 } else {
                     Phase::Close(k + 1)
@@ -515,11 +693,11 @@ impl super::Expert for PeelExpert {
     }
 }
 
-/// PeelRight: the end state of a ReachRight demonstration of the same seed (run unrecorded),
-/// then the peel expert.
-pub(super) fn setup_peel_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+/// PeelRight (`id = Right`) or PeelLeft (`id = Left`): the end state of a ReachRight (ReachLeft)
+/// demonstration of the same seed (run unrecorded), then the peel expert.
+pub(super) fn setup_peel(id: StripId, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let reach_cfg = TaskConfig { case: None, ..*cfg };
-    let (mut world, mut reach, _) = reach_setup(seed, &reach_cfg)?;
+    let (mut world, mut reach, _) = reach_setup(id, seed, &reach_cfg)?;
     for _ in 0..cfg.max_ticks {
         let cmd = super::Expert::step(&mut reach, &world);
         if cmd.done {
@@ -527,8 +705,14 @@ pub(super) fn setup_peel_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
         }
         world.step_tick(&cmd.targets)?;
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9ee1_0417);
+    let stream = if id == StripId::Left {
+        0x9ee1_1ef7
+    } else {
+        0x9ee1_0417
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ stream);
     let expert = PeelExpert {
+        strip: id,
         phase: Phase::Close(0),
         depth_m: reach.depth_m,
         out_len_m: rng.random_range(0.03..0.04),
@@ -537,6 +721,7 @@ pub(super) fn setup_peel_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
         pull_out: rng.random_range(0.6..0.9),
         pull_ticks: rng.random_range(6..9),
         pull: None,
+        hold_closed: id != StripId::Left,
         left: reach.left,
         last: hold(&world, ArmSide::Right),
     };
@@ -550,23 +735,24 @@ pub(super) fn setup_peel_right(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
     })
 }
 
-/// ReachRight's score (see the module doc).
-pub(super) fn score_reach_right(world: &World) -> f32 {
-    let (Some(strip), Some(banana)) = (right_strip(world), world.scene.banana.as_ref()) else {
+/// ReachRight's (`id = Right`) or ReachLeft's (`id = Left`) score (see the module doc).
+pub(super) fn score_reach(world: &World, id: StripId) -> f32 {
+    let (Some(strip), Some(banana)) = (strip_of(world, id), world.scene.banana.as_ref()) else {
         return 0.0;
     };
     let Some((border, _)) = strip.border_in_world(&world.physics) else {
         return 0.0;
     };
-    let tip = world.fingertip_m(ArmSide::Right, REACH_RIGHT_FINGER);
-    let finger = world.finger_colliders(ArmSide::Right)[REACH_RIGHT_FINGER];
+    let k = reach_finger(id);
+    let tip = world.fingertip_m(ArmSide::Right, k);
+    let finger = world.finger_colliders(ArmSide::Right)[k];
     let near = (tip - border).length() < BORDER_TOLERANCE_M;
     let touch = touching(world, finger, strip.segments[0].collider);
     let intact = !strip.changed() && !banana.pulp_broken;
     if near && touch && intact { 1.0 } else { 0.0 }
 }
 
-/// PeelRight's score (see the module doc).
+/// PeelRight's or PeelLeft's score (see the module doc).
 pub(super) fn score_peel(world: &World, id: StripId) -> f32 {
     let (Some(strip), Some(banana)) = (world.scene.strip(id), world.scene.banana.as_ref()) else {
         return 0.0;
@@ -577,6 +763,124 @@ pub(super) fn score_peel(world: &World, id: StripId) -> f32 {
         1.0
     } else if strip.changed() {
         0.5
+    } else {
+        0.0
+    }
+}
+
+/// Reposition's expert (global only): a min-jerk roll and lift of the left hand to the banana's
+/// [`Repose`] (8-12 ticks, a small bow through a via point), the right hand holding still.
+struct RepositionExpert {
+    k: usize,
+    approach: Approach,
+    right: ArmTarget,
+    last: ArmTarget,
+}
+
+impl super::Expert for RepositionExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let look = strip_of(world, StripId::Left)
+            .and_then(|s| s.border_in_world(&world.physics))
+            .map(|(b, _)| b)
+            .unwrap_or(Vector::ZERO);
+        let done = self.k >= self.approach.ticks;
+        if !done {
+            let (pose, gripper) = self.approach.at(self.k);
+            self.last = ArmTarget { pose, gripper };
+            self.k += 1;
+        }
+        ExpertCommand {
+            targets: Bimanual::new(self.last, self.right),
+            look_at_m: look,
+            done,
+        }
+    }
+}
+
+/// Reposition: the banana upright in the left hand after PeelRight (right strip gone, right hand
+/// parked away as in ReachRight), then the left hand's roll (see the module doc and [`Repose`]).
+pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4e90_0417);
+    let right0 = ArmState {
+        pose: tool_down(
+            [
+                rng.random_range(0.18..0.28),
+                rng.random_range(-0.10..0.02),
+                rng.random_range(0.30..0.40),
+            ],
+            rng.random_range(-0.4..0.4),
+        ),
+        gripper: 0.0,
+    };
+    let mut world = build_world(&bstart, Stage::BeforeReposition, right0, seed, cfg)?;
+    let left0 = ArmTarget::from(bstart.left0);
+    let right = hold(&world, ArmSide::Right);
+    world.step_tick(&Bimanual::new(left0, right))?;
+    let start = world.tool_iso(ArmSide::Left);
+    let goal = pose_to_iso(&bstart.left_at(Stage::LeftPeel).pose);
+    let approach = Approach {
+        start,
+        goal,
+        via_m: Vector::new(
+            rng.random_range(-0.01..0.01),
+            rng.random_range(-0.01..0.01),
+            rng.random_range(0.0..0.02),
+        ),
+        ticks: rng.random_range(8..13),
+        warp: rng.random_range(0.8..1.25),
+        gripper_from: left0.gripper,
+        gripper_to: left0.gripper,
+    };
+    let expert = RepositionExpert {
+        k: 0,
+        approach,
+        right,
+        last: hold(&world, ArmSide::Left),
+    };
+    Ok(TaskSetup {
+        look_start_m: start.translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Left,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
+    })
+}
+
+/// Reposition's score (see the module doc): the right hand can reach the left flap, which faces up
+/// and the camera, the banana touches nothing, the strip and the pulp are intact.
+pub(super) fn score_reposition(world: &World) -> f32 {
+    let (Some(strip), Some(banana)) = (strip_of(world, StripId::Left), world.scene.banana.as_ref()) else {
+        return 0.0;
+    };
+    let (Some((border, flap)), Some(rest)) = (
+        strip.border_in_world(&world.physics),
+        strip.rest_pose_in_world(&world.physics, 1),
+    ) else {
+        return 0.0;
+    };
+    let normal = rest.rotation * Vector::Y;
+    let camera = Vector::from_array(world.config.layout.camera.center_m);
+    let faces = normal.z > 0.5 && normal.dot((camera - border).normalize_or(Vector::Z)) > 0.0;
+    let goal = reach_tcp(world, border, &flap, 0.006, CLEAR_M, REACH_GRIPPER);
+    let reachable = world
+        .solve(ArmSide::Right, &pose_of(goal, flap_rot(StripId::Left, &flap)))
+        .is_ok();
+    let touches_nothing = banana
+        .body_colliders
+        .iter()
+        .copied()
+        .chain(strip.segments.iter().map(|s| s.collider))
+        .all(|c| {
+            world
+                .physics
+                .contact_pairs_with(c)
+                .all(|p| !p.has_any_active_contact())
+        });
+    let intact = !strip.changed() && !banana.pulp_broken;
+    if faces && reachable && touches_nothing && intact {
+        1.0
     } else {
         0.0
     }
