@@ -33,7 +33,8 @@ pub struct QuickstartArgs {
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
     pub trials: usize,
-    /// Epochs of the action networks and the gaze predictor (the ATC gets 1/3, at least 1).
+    /// Epochs of the action networks and the gaze predictor (the ATC gets 1/6, at least 1: on the
+    /// 120-demo set it reached 99.3% validation accuracy after 2 epochs, 99.7% after 4).
     #[arg(long, default_value_t = 12)]
     pub epochs: usize,
     /// Seed.
@@ -99,7 +100,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
     schedule.action = args.epochs.max(1);
     schedule.gaze = args.epochs.max(1);
-    schedule.classifier = (args.epochs / 3).max(1);
+    schedule.classifier = (args.epochs / 6).max(1);
     println!(
         "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}) into {}",
         schedule.gaze,
