@@ -351,7 +351,16 @@ pub fn add_thin(
     }
 }
 
-/// Adds `n` distractor objects on the table, kept at least `clear_m` from each point in `avoid`.
+/// Most placement draws per distractor. The first 30 are what placement always used (so every
+/// scene whose distractors fitted in 30 draws is unchanged); the rest make 7 distractors (the
+/// paper's robustness experiments) place reliably: rejection sampling on the 0.7 x 0.4 m area with
+/// 9-12 cm clearance fills well under half of it at 7 objects plus the avoided points. (30 draws
+/// already placed 7 in every scene of `tests/distractors.rs`; the bound is a margin.)
+const PLACEMENT_TRIES: usize = 2000;
+
+/// Adds `n` distractor objects on the table, kept at least `clear_m` from each point in `avoid`
+/// and from each other. A distractor that finds no free spot in [`PLACEMENT_TRIES`] draws is left
+/// out (not seen with up to 7 in any simulated subtask: `tests/distractors.rs`).
 pub fn add_distractors(
     physics: &mut PhysicsWorld,
     n: usize,
@@ -364,7 +373,7 @@ pub fn add_distractors(
     for _ in 0..n {
         let mut xy = [0.0f32; 2];
         let mut ok = false;
-        for _ in 0..30 {
+        for _ in 0..PLACEMENT_TRIES {
             xy = [rng.random_range(-0.35..0.35), rng.random_range(-0.05..0.35)];
             if placed
                 .iter()

@@ -91,6 +91,10 @@ pub enum SimCommand {
         /// per banana); the hand start and the actuation still vary per episode.
         #[arg(long)]
         banana_seed: Option<u64>,
+        /// Distractor objects per scene: `N` or `MIN-MAX` (at most 7, the paper's robustness
+        /// experiments), drawn per episode.
+        #[arg(long, default_value = "0-3", value_parser = parse_distractors)]
+        distractors: [usize; 2],
     },
     /// Render a start scene as PNGs: raw stereo with gaze and fovea drawn, global and foveated views.
     Render {
@@ -133,6 +137,23 @@ pub enum ReplayMode {
     Deltas,
 }
 
+/// `N` or `MIN-MAX` distractors, at most 7.
+fn parse_distractors(text: &str) -> Result<[usize; 2], String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("`{text}`: expected N or MIN-MAX (whole numbers, at most 7)"))
+    };
+    let range = match text.split_once('-') {
+        Some((a, b)) => [num(a)?, num(b)?],
+        None => [num(text)?; 2],
+    };
+    if range[0] > range[1] || range[1] > 7 {
+        return Err(format!("`{text}`: expected MIN <= MAX <= 7"));
+    }
+    Ok(range)
+}
+
 /// Runs `gcda sim ...`.
 pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
     match &args.command {
@@ -145,10 +166,12 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             out,
             case,
             banana_seed,
+            distractors,
         } => {
             let mut cfg = CollectConfig::new(preset.preset());
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
+            cfg.task.distractors = *distractors;
             let report = collect(*task, *subtask, *episodes, *seed, &cfg, out, true)?;
             println!(
                 "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}",
@@ -348,4 +371,18 @@ pub fn replay(dataset: &Path, episode: usize, mode: ReplayMode) -> anyhow::Resul
         goal_error_m,
         score: gcda_sim::score(subtask, &robot.world),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_distractors;
+
+    #[test]
+    fn distractor_ranges_parse_and_bad_ones_are_named() {
+        assert_eq!(parse_distractors("7"), Ok([7, 7]));
+        assert_eq!(parse_distractors("4-7"), Ok([4, 7]));
+        assert!(parse_distractors("8").unwrap_err().contains("<= 7"));
+        assert!(parse_distractors("5-2").unwrap_err().contains("MIN <= MAX"));
+        assert!(parse_distractors("a-b").unwrap_err().contains("`a-b`"));
+    }
 }
