@@ -174,6 +174,18 @@ struct Approach {
 }
 
 impl Approach {
+    /// Tick `k` of the approach: its target and the phase of the next tick (the last approach
+    /// tick hands over to the closed-loop `Local(0)`).
+    fn step(&self, k: usize) -> (ArmTarget, Phase) {
+        let (pose, gripper) = self.at(k);
+        let next = if k + 1 >= self.ticks {
+            Phase::Local(0)
+        } else {
+            Phase::Approach(k + 1)
+        };
+        (ArmTarget { pose, gripper }, next)
+    }
+
     fn at(&self, k: usize) -> (ArmPose, f32) {
         let tau = ((k + 1) as f32 / self.ticks as f32)
             .clamp(0.0, 1.0)
@@ -260,13 +272,9 @@ impl Expert for PickCoinExpert {
         let mut done = false;
         let right = match self.phase {
             Phase::Approach(k) => {
-                let (pose, g) = self.approach.at(k);
-                self.phase = if k + 1 >= self.approach.ticks {
-                    Phase::Local(0)
-                } else {
-                    Phase::Approach(k + 1)
-                };
-                ArmTarget { pose, gripper: g }
+                let (target, next) = self.approach.step(k);
+                self.phase = next;
+                target
             }
             Phase::Local(k) => {
                 let meas = world.tool_iso(ArmSide::Right).translation;
@@ -496,13 +504,9 @@ impl Expert for GraspNeckExpert {
         let mut done = false;
         let right = match self.phase {
             Phase::Approach(k) => {
-                let (pose, g) = self.approach.at(k);
-                self.phase = if k + 1 >= self.approach.ticks {
-                    Phase::Local(0)
-                } else {
-                    Phase::Approach(k + 1)
-                };
-                ArmTarget { pose, gripper: g }
+                let (target, next) = self.approach.step(k);
+                self.phase = next;
+                target
             }
             Phase::Local(k) => {
                 let meas = world.tool_iso(ArmSide::Right).translation;
@@ -683,13 +687,9 @@ impl Expert for SupportExpert {
         let mut done = false;
         let hand = match self.phase {
             Phase::Approach(k) => {
-                let (pose, g) = self.approach.at(k);
-                self.phase = if k + 1 >= self.approach.ticks {
-                    Phase::Local(0)
-                } else {
-                    Phase::Approach(k + 1)
-                };
-                ArmTarget { pose, gripper: g }
+                let (target, next) = self.approach.step(k);
+                self.phase = next;
+                target
             }
             Phase::Local(k) => {
                 let meas = world.tool_iso(self.side).translation;

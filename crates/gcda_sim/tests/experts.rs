@@ -6,7 +6,8 @@ use gcda_sim::objects::ThinKind;
 use gcda_sim::tasks::{self, score};
 use gcda_sim::world::ArmTarget;
 use gcda_types::{ActionTypeLabel, ArmSide, Bimanual, SubtaskId, TaskId, VisionPreset};
-use std::hash::{Hash, Hasher};
+mod common;
+use common::episode_hash;
 
 fn no_images() -> CollectConfig {
     let mut cfg = CollectConfig::new(VisionPreset::SIM);
@@ -51,29 +52,6 @@ fn support_experts_touch_the_bowl() {
         let rate = success_rate(TaskId::MoveBowl, sub, &no_images(), 12, 4004);
         assert!(rate >= 0.9, "{sub} expert success {rate}");
     }
-}
-
-fn episode_hash(e: &gcda_data::Episode) -> u64 {
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    for f in &e.frames {
-        f.images.left.data.hash(&mut h);
-        f.images.right.data.hash(&mut h);
-        if let Some(fv) = &f.fovea {
-            fv.left.data.hash(&mut h);
-            fv.right.data.hash(&mut h);
-        }
-        for v in f
-            .state
-            .encode()
-            .iter()
-            .chain(f.action.encode().iter())
-            .chain(f.gaze.encode().iter())
-        {
-            v.to_bits().hash(&mut h);
-        }
-        f.action_type.to_i64().hash(&mut h);
-    }
-    h.finish()
 }
 
 #[test]

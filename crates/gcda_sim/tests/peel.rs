@@ -13,7 +13,8 @@ use gcda_types::{
     ActionTypeLabel, ArmSide, ArmState, Bimanual, HardToReachCase, SubtaskId, TaskId, VisionPreset,
 };
 use rapier3d::prelude::*;
-use std::hash::{Hash, Hasher};
+mod common;
+use common::episode_hash;
 
 fn no_images() -> CollectConfig {
     let mut cfg = CollectConfig::new(VisionPreset::SIM);
@@ -375,28 +376,6 @@ fn reach_and_peel_labels(reach: SubtaskId, peel: SubtaskId) {
     for f in &peel.frames {
         assert_eq!(f.action_type == Global, f.state.right.gripper >= 0.9);
     }
-}
-
-fn episode_hash(e: &gcda_data::Episode) -> u64 {
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    for f in &e.frames {
-        f.images.left.data.hash(&mut h);
-        if let Some(fv) = &f.fovea {
-            fv.left.data.hash(&mut h);
-        }
-        for v in f
-            .state
-            .encode()
-            .iter()
-            .chain(f.action.encode().iter())
-            .chain(f.gaze.encode().iter())
-            .chain(f.force_torque.force_n.iter())
-        {
-            v.to_bits().hash(&mut h);
-        }
-        f.action_type.to_i64().hash(&mut h);
-    }
-    h.finish()
 }
 
 #[test]

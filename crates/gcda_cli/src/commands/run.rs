@@ -235,12 +235,12 @@ pub fn closed_loop_trials(
             .with_context(|| format!("setting up trial {i} (seed {s})"))?;
         let sim = Rc::new(RefCell::new(SimRobot::new(world)));
         let slot = GazeSlot::default();
+        // The tracker's first sample fixates the target and draws its first offset.
         let oracle = oracle_gaze.then(|| {
-            let mut eye = gcda_sim::gaze::EyeTracker::new(cfg.eye, s ^ 0x0_7ac1e);
-            if let Some(t) = target_point(&sim.borrow().world) {
-                eye.sample_at(&sim.borrow().world.rig, t);
-            }
-            (eye, Rc::clone(&slot))
+            (
+                gcda_sim::gaze::EyeTracker::new(cfg.eye, s ^ 0x0_7ac1e),
+                Rc::clone(&slot),
+            )
         });
         let mut robot = Shared {
             sim: Rc::clone(&sim),

@@ -409,13 +409,9 @@ impl super::Expert for ReachExpert {
         let mut done = false;
         let right = match self.phase {
             Phase::Approach(k) => {
-                let (pose, g) = self.approach.at(k);
-                self.phase = if k + 1 >= self.approach.ticks {
-                    Phase::Local(0)
-                } else {
-                    Phase::Approach(k + 1)
-                };
-                ArmTarget { pose, gripper: g }
+                let (target, next) = self.approach.step(k);
+                self.phase = next;
+                target
             }
             Phase::Local(k) => {
                 let (t, converged) = self.local_step(world);
@@ -461,17 +457,7 @@ fn reach_setup(
         0x7eac_4419
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ stream);
-    let far = ArmState {
-        pose: tool_down(
-            [
-                rng.random_range(0.18..0.28),
-                rng.random_range(-0.10..0.02),
-                rng.random_range(0.30..0.40),
-            ],
-            rng.random_range(-0.4..0.4),
-        ),
-        gripper: 0.0,
-    };
+    let far = parked_right_hand(&mut rng);
     let depth_m = rng.random_range(0.005..0.007);
     let mut world = build_world(&bstart, stage, far, seed, cfg)?;
     if case != HardToReachCase::Normal {
@@ -797,12 +783,10 @@ impl super::Expert for RepositionExpert {
     }
 }
 
-/// Reposition: the banana upright in the left hand after PeelRight (right strip gone, right hand
-/// parked away as in ReachRight), then the left hand's roll (see the module doc and [`Repose`]).
-pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
-    let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4e90_0417);
-    let right0 = ArmState {
+/// The right hand parked away from the banana, tool down, open: the start of the Reach* subtasks
+/// and the right hand during Reposition.
+fn parked_right_hand(rng: &mut ChaCha8Rng) -> ArmState {
+    ArmState {
         pose: tool_down(
             [
                 rng.random_range(0.18..0.28),
@@ -812,7 +796,15 @@ pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
             rng.random_range(-0.4..0.4),
         ),
         gripper: 0.0,
-    };
+    }
+}
+
+/// Reposition: the banana upright in the left hand after PeelRight (right strip gone, right hand
+/// parked away as in ReachRight), then the left hand's roll (see the module doc and [`Repose`]).
+pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4e90_0417);
+    let right0 = parked_right_hand(&mut rng);
     let mut world = build_world(&bstart, Stage::BeforeReposition, right0, seed, cfg)?;
     let left0 = ArmTarget::from(bstart.left0);
     let right = hold(&world, ArmSide::Right);
