@@ -332,20 +332,100 @@ fn annotation_classifier() {
     assert!(last < first / 10.0, "annotation: loss {first} -> {last}");
 }
 
-/// Golden outputs of the annotation classifier. Ignored for now: the same seed and input gave
-/// `logits[0]` = 0.0454 in some processes and -0.0567 in others (each value reproducible within its
-/// build), while every other network's golden is stable; suspected a burn-flex kernel path
-/// (max-pool / conv on tiny spatial sizes). Run with `cargo test --workspace -- --ignored golden`.
+fn to_f32s<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+/// Plain-Rust forward of the annotation classifier from its own weights (3x3 "same" convs, ReLU,
+/// 2x2 max-pools, global average, 2-layer MLP), independent of every burn kernel.
+fn annotation_reference(
+    net: &gcda_policy::classifier::AnnotationClassifier,
+    x: Vec<f32>,
+    dims: [usize; 4],
+) -> Vec<f32> {
+    let [b, mut c, mut h, mut w] = dims;
+    let mut x = x;
+    for (conv, &pool) in net.convs.iter().zip(&net.pool_after) {
+        let wt = to_f32s(conv.weight.val());
+        let bias = to_f32s(conv.bias.as_ref().unwrap().val());
+        let co = bias.len();
+        let mut y = vec![0f32; b * co * h * w];
+        for (bo, out) in y.chunks_mut(h * w).enumerate() {
+            let (bi, o) = (bo / co, bo % co);
+            for yy in 0..h {
+                for xx in 0..w {
+                    let mut s = bias[o];
+                    for ci in 0..c {
+                        for ky in 0..3 {
+                            for kx in 0..3 {
+                                let (iy, ix) = ((yy + ky).wrapping_sub(1), (xx + kx).wrapping_sub(1));
+                                if iy < h && ix < w {
+                                    s += x[((bi * c + ci) * h + iy) * w + ix]
+                                        * wt[((o * c + ci) * 3 + ky) * 3 + kx];
+                                }
+                            }
+                        }
+                    }
+                    out[yy * w + xx] = s.max(0.0);
+                }
+            }
+        }
+        (x, c) = (y, co);
+        if pool {
+            let (oh, ow) = (h / 2, w / 2);
+            let mut p = vec![0f32; b * c * oh * ow];
+            for (bc, out) in p.chunks_mut(oh * ow).enumerate() {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let at = |dy: usize, dx: usize| x[(bc * h + 2 * oy + dy) * w + 2 * ox + dx];
+                        out[oy * ow + ox] = at(0, 0).max(at(0, 1)).max(at(1, 0)).max(at(1, 1));
+                    }
+                }
+            }
+            (x, h, w) = (p, oh, ow);
+        }
+    }
+    let mut feats: Vec<f32> = x
+        .chunks(h * w)
+        .map(|m| m.iter().sum::<f32>() / (h * w) as f32)
+        .collect();
+    let n_layers = net.mlp.layers.len();
+    for (i, layer) in net.mlp.layers.iter().enumerate() {
+        let wt = to_f32s(layer.weight.val());
+        let bias = to_f32s(layer.bias.as_ref().unwrap().val());
+        let (d_in, d_out) = (wt.len() / bias.len(), bias.len());
+        feats = feats
+            .chunks(d_in)
+            .flat_map(|row| {
+                (0..d_out).map(|o| {
+                    let s = bias[o] + (0..d_in).map(|k| row[k] * wt[k * d_out + o]).sum::<f32>();
+                    if i + 1 < n_layers { s.max(0.0) } else { s }
+                })
+            })
+            .collect();
+    }
+    feats
+}
+
+/// Golden outputs of the annotation classifier, and the same logits recomputed in plain Rust from
+/// the network's weights. (Until session 5 this golden was ignored as "nondeterministic": the
+/// stored values predated the switch to He-initialised convolutions and were never re-blessed;
+/// with the reference below any kernel-level disagreement shows as a failure of its own.)
 #[test]
-#[ignore = "nondeterministic across processes (0.0454 vs -0.0567): burn-flex kernel under investigation"]
 fn annotation_classifier_golden() {
     let cfg = AnnotationClassifierConfig::tiny();
     let device = gcda_nn::cpu_device();
-    let logits = cfg
-        .init(&device)
-        .unwrap()
-        .forward(image(13, cfg.fovea_wh, &device))
-        .unwrap();
+    let net = cfg.init(&device).unwrap();
+    let input = image(13, cfg.fovea_wh, &device);
+    let dims = input.dims();
+    let logits = net.forward(input.clone()).unwrap();
+    let reference = annotation_reference(&net, to_f32s(input), dims);
+    for (i, (got, want)) in to_f32s(logits.clone()).iter().zip(&reference).enumerate() {
+        assert!(
+            (got - want).abs() <= 1e-5 + 1e-4 * want.abs(),
+            "logit {i}: burn {got}, plain-Rust reference {want}"
+        );
+    }
     let mut g = Golden::new();
     g.insert("logits".into(), fingerprint(logits, 6).unwrap());
     check_golden(&golden_path("annotation"), &g, 1e-4, 1e-3).unwrap();
