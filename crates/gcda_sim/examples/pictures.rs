@@ -1,9 +1,10 @@
-//! Writes the README pictures: for a PickCoin, a GraspNeck, a SupportLeft, a ReachRight, a
-//! PeelRight, a Reposition, a ReachLeft and a PeelLeft demonstration, the raw stereo image with the
-//! gaze (green cross) and the foveated window (yellow box) at the first local step (ReachRight:
-//! the upper fingertip in the fovea; ReachLeft: the lower one), and the model's inputs there (left
-//! global image and left foveated window, `sim` preset). PeelRight, Reposition and PeelLeft are
-//! pictured at their end (the strip pulled off, the pale pulp exposed; the banana rolled).
+//! Writes the README pictures: for a PickCoin, a GraspNeck, a PeelNeck, a SupportLeft, a
+//! ReachRight, a PeelRight, a Reposition, a ReachLeft and a PeelLeft demonstration, the raw stereo
+//! image with the gaze (green cross) and the foveated window (yellow box) at the first local step
+//! (ReachRight: the upper fingertip in the fovea; ReachLeft: the lower one), and the model's inputs
+//! there (left global image and left foveated window, `sim` preset). PeelNeck, PeelRight,
+//! Reposition and PeelLeft are pictured at their end (the strip pulled off, the pale pulp exposed;
+//! the banana rolled).
 //!
 //! `cargo run --release -p gcda_sim --example pictures -- crates/gcda_sim/docs [name-filter]`
 
@@ -20,6 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (task, sub, name, seed) in [
         (TaskId::PickCoin, SubtaskId::PickCoin, "pick_coin", 3u64),
         (TaskId::Banana, SubtaskId::GraspNeck, "grasp_neck", 4),
+        (TaskId::Banana, SubtaskId::PeelNeck, "peel_neck", 4),
         (TaskId::MoveBowl, SubtaskId::SupportLeft, "support_left", 5),
         (TaskId::Banana, SubtaskId::ReachRight, "reach_right", 6),
         (TaskId::Banana, SubtaskId::PeelRight, "peel_right", 6),
@@ -37,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let opts = RenderOptions::default();
             let at_end = matches!(
                 sub,
-                SubtaskId::PeelRight | SubtaskId::Reposition | SubtaskId::PeelLeft
+                SubtaskId::PeelNeck | SubtaskId::PeelRight | SubtaskId::Reposition | SubtaskId::PeelLeft
             );
             for _ in 0..cfg.task.max_ticks {
                 let cmd = setup.expert.step(&setup.world);

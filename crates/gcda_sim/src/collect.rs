@@ -183,7 +183,8 @@ pub fn run_episode(
         flags.push(match spec.boundary {
             BoundaryCriterion::EndEffectorInFovea => point_in_fovea(world, effective_point, &gaze, &preset),
             BoundaryCriterion::GripperClosed => world.state().get(setup.effective_arm).gripper >= 0.9,
-            _ => false,
+            BoundaryCriterion::NeckOpened => tasks::neck_tasks::neck_opened(world),
+            BoundaryCriterion::None => false,
         });
         frames.push(Frame {
             images,
@@ -208,11 +209,7 @@ pub fn run_episode(
     for t in 0..frames.len().saturating_sub(1) {
         frames[t].action = Action::between(&frames[t].state, &frames[t + 1].state);
     }
-    let labels = if spec.boundary == BoundaryCriterion::NeckOpened {
-        vec![ActionTypeLabel::Unlabelled; frames.len()]
-    } else {
-        label_steps(spec.boundary, &flags)
-    };
+    let labels = label_steps(spec.boundary, &flags);
     for (f, l) in frames.iter_mut().zip(labels) {
         f.action_type = l;
     }

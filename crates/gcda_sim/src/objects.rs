@@ -8,8 +8,12 @@
 //! fingers squeeze it harder than its crush force for 10 ms; the pulp (the banana body) breaks
 //! when a right finger presses it harder than its crush force for 10 ms (only where a task sets
 //! that force: the peeling subtasks). Peel strips on the banana are in [`crate::peel`].
+//!
+//! In PeelNeck the neck is a body of its own on a bending joint that snaps open
+//! ([`Banana::neck_hinge`], [`crate::peel::hinge_neck`]); every other subtask keeps the neck a
+//! collider of the banana body (`neck_hinge` is `None` and nothing below changes for them).
 
-use crate::peel::{PeelStrip, StripId};
+use crate::peel::{NeckHinge, PeelStrip, StripId};
 use crate::render::{Material, Pattern};
 use crate::world::groups;
 use gcda_types::{ArmSide, Bimanual};
@@ -77,6 +81,9 @@ pub struct Banana {
     pub max_pulp_force_n: f32,
     /// The neck and its strip were peeled off before the episode (the neck collider is removed).
     pub neck_peeled: bool,
+    /// PeelNeck: the neck as its own body on a bending, breakable joint (`None`: the neck is a
+    /// collider of the banana body).
+    pub neck_hinge: Option<NeckHinge>,
 }
 
 impl Banana {
@@ -86,14 +93,25 @@ impl Banana {
         Some(tip - axis * (0.5 * self.neck_length_m))
     }
 
-    /// Neck tip and axis in the world frame.
+    /// Neck tip and axis in the world frame (PeelNeck: of the neck body, bent as it is).
     pub fn neck_in_world(&self, physics: &PhysicsWorld) -> Option<(Vector, Vector)> {
-        let b = physics.bodies.get(self.body)?;
+        let body = self.neck_hinge.as_ref().map_or(self.body, |h| h.body);
+        let b = physics.bodies.get(body)?;
         let p = b.position();
         Some((
             p.transform_point(self.neck_tip_local),
             p.rotation * self.neck_axis_local,
         ))
+    }
+
+    /// The neck's base (where its capsule starts, on the banana's axis) in the banana frame.
+    pub fn neck_base_local(&self) -> Vector {
+        self.neck_tip_local - self.neck_axis_local * self.neck_length_m
+    }
+
+    /// Whether the neck has been opened (PeelNeck: its core snapped; false without a hinge).
+    pub fn neck_opened(&self) -> bool {
+        self.neck_hinge.as_ref().is_some_and(|h| h.opened)
     }
 }
 
@@ -252,6 +270,13 @@ impl Scene {
                 if banana.pulp_substeps >= CRUSH_SUBSTEPS {
                     banana.pulp_broken = true;
                 }
+            }
+        }
+        if let Some(banana) = self.banana.as_mut() {
+            let body = banana.body;
+            if let Some(hinge) = banana.neck_hinge.as_mut() {
+                let neck_strip = self.strips.iter().find(|s| s.id == StripId::Neck);
+                hinge.after_substep(physics, body, neck_strip, dt);
             }
         }
         for strip in &mut self.strips {
@@ -577,5 +602,6 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         pulp_substeps: 0,
         max_pulp_force_n: 0.0,
         neck_peeled: false,
+        neck_hinge: None,
     }
 }

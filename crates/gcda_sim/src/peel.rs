@@ -38,8 +38,42 @@
 //! # Exposed pulp
 //! Under every segment sits a thin pale-cream patch on the banana body (no collisions, no mass):
 //! it is hidden by the segment above it and shows where the peel has come off.
+//!
+//! # The neck and PeelNeck ([`NeckHinge`], [`hinge_neck`])
+//! In PeelNeck's world the neck is its own dynamic body (its capsule, moved off the banana body)
+//! held to the banana at the neck's base by a *spherical* joint whose three angular motors are
+//! springs towards the rest pose (force-based, [`NeckSpec::stiffness_nm_per_rad`]
+//! 0.08-0.12 N m/rad): the stem bends when the hand bends it and the wrist F/T feels the
+//! resisting moment grow with the bend. The paper is silent on the mechanics; ours are:
+//!
+//! - **Opening**: when the neck's bend off its rest pose (relative to the banana body) exceeds
+//!   [`NeckSpec::open_angle_rad`] (0.30-0.40 rad, per episode) its core snaps: the spherical
+//!   joint is removed and the neck is *opened* (PeelNeck's `NeckOpened` boundary, the
+//!   appendix's +0.5). The resisting moment then drops at once, which is what a person (and the
+//!   expert, through the F/T and the joint state) feels.
+//! - **The skin hinge**: at that moment a fixed *neck link* joins the neck body to the neck
+//!   strip's top segment (anchored at the segment's top edge, the segment's axes, like the
+//!   strip's own links). Physically the neck's skin is continuous with the strip; created only at
+//!   the snap so that before it the stiff core alone carries the bend (with both present the
+//!   solver splits the load between the rigid link and the spring in no controlled way). The link
+//!   tears like a strip link: above the neck strip's shear force across the strip or above its
+//!   tension force ([`TearStrength`]).
+//! - **Peeling**: pulling the opened neck out and down along the banana on the strip's side
+//!   loads the link along the strip, so the strip's base joints give one after another (the
+//!   strip's top first) and the whole neck strip comes off ("entirely peeled": 1). A sideways
+//!   pull (across the strip) loads the links across (shear 0.5-0.65 x peel): the strip tears (in
+//!   `tests/neck.rs` two of its own links, after two segments peeled) with its bottom still on
+//!   the pulp, so the neck is opened but not entirely peeled (0.5).
+//! - **Crushing**: unchanged, the neck collider still breaks when both right fingers squeeze it
+//!   harder than its crush force (8-10 N) for 10 ms (see [`crate::objects`]); a crushed neck
+//!   no longer collides with the fingers and the hand loses it.
+//!
+//! The neck body has the strips' density (6 g/cm^3) for the same solver reason as the
+//! segments; it collides with what the banana collides with (not the banana or the strips).
+//! The Reach*/Peel* start states ("after PeelNeck") still remove the neck and start from opened
+//! flaps: they are built, not the outcome of a simulated PeelNeck.
 
-use crate::objects::BananaShape;
+use crate::objects::{Banana, BananaShape};
 use crate::render::Material;
 use crate::world::groups;
 use rand::Rng;
@@ -388,4 +422,177 @@ pub fn add_strip(
         banana_body,
         rest_local,
     }
+}
+
+/// The neck's bending stiffness and where it snaps (per episode).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NeckSpec {
+    /// Bend off the rest pose at which the neck's core snaps (the neck opens), radians.
+    pub open_angle_rad: f32,
+    /// Spring stiffness of each angular axis of the neck joint (force-based motor), N m/rad.
+    pub stiffness_nm_per_rad: f32,
+    /// Damping of those springs, N m s/rad.
+    pub damping_nms_per_rad: f32,
+}
+
+impl NeckSpec {
+    /// Per-episode values: snaps at 0.30-0.40 rad, stiffness 0.08-0.12 N m/rad.
+    pub fn random(rng: &mut impl Rng) -> Self {
+        Self {
+            open_angle_rad: rng.random_range(0.30..0.40),
+            stiffness_nm_per_rad: rng.random_range(0.08..0.12),
+            damping_nms_per_rad: 0.002,
+        }
+    }
+}
+
+/// The bendable, breakable neck of PeelNeck (see the module doc).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeckHinge {
+    /// The neck body (at rest its frame is the banana body's frame).
+    pub body: RigidBodyHandle,
+    /// The spring joint to the banana body; `None` once the neck has opened.
+    pub joint: Option<ImpulseJointHandle>,
+    /// The neck's bending and snapping.
+    pub spec: NeckSpec,
+    /// Whether the neck has opened (its core snapped).
+    pub opened: bool,
+    /// The fixed link from the neck to the neck strip's top segment (after opening, until torn).
+    pub link: Option<ImpulseJointHandle>,
+    /// Whether the neck link has torn.
+    pub link_torn: bool,
+    /// Current bend of the neck off its rest pose, radians (frozen once opened).
+    pub bend_rad: f32,
+    /// Largest bend seen, radians.
+    pub max_bend_rad: f32,
+    /// Largest force across the strip the neck link carried, newtons.
+    pub max_link_shear_n: f32,
+}
+
+impl NeckHinge {
+    /// The neck's bend off its rest pose relative to the banana body, radians.
+    pub fn bend_in(&self, physics: &PhysicsWorld, banana_body: RigidBodyHandle) -> f32 {
+        match (physics.bodies.get(self.body), physics.bodies.get(banana_body)) {
+            (Some(n), Some(b)) => b.rotation().angle_between(*n.rotation()),
+            _ => 0.0,
+        }
+    }
+
+    /// Checks the neck after a physics substep of `dt` seconds: opens it (removes the spring
+    /// joint and links the neck to `neck_strip`'s top segment) once bent past the open angle, and
+    /// tears the link over the strip's shear or tension force.
+    pub fn after_substep(
+        &mut self,
+        physics: &mut PhysicsWorld,
+        banana_body: RigidBodyHandle,
+        neck_strip: Option<&PeelStrip>,
+        dt: f32,
+    ) {
+        if let Some(h) = self.joint {
+            let bend = self.bend_in(physics, banana_body);
+            self.bend_rad = bend;
+            self.max_bend_rad = self.max_bend_rad.max(bend);
+            if bend > self.spec.open_angle_rad {
+                physics.remove_impulse_joint(h);
+                self.joint = None;
+                self.opened = true;
+                self.link = neck_strip.and_then(|s| self.insert_link(physics, s));
+            }
+        }
+        if let (Some(h), Some(strip)) = (self.link, neck_strip) {
+            let f = physics
+                .impulse_joints
+                .get(h)
+                .map(|j| Vector::new(j.impulses[0], j.impulses[1], j.impulses[2]) / dt)
+                .unwrap_or(Vector::ZERO);
+            self.max_link_shear_n = self.max_link_shear_n.max(f.x.abs());
+            let st = strip.strength;
+            if f.x.abs() > st.shear_n || f.length() > st.tension_n {
+                physics.remove_impulse_joint(h);
+                self.link = None;
+                self.link_torn = true;
+            }
+        }
+    }
+
+    /// The neck link: a fixed joint at the top edge of the strip's segment 0 with its axes (x
+    /// across the strip), at the bodies' current poses.
+    fn insert_link(&self, physics: &mut PhysicsWorld, strip: &PeelStrip) -> Option<ImpulseJointHandle> {
+        let seg = strip.segments.first()?;
+        let pn = *physics.bodies.get(self.body)?.position();
+        let ps = *physics.bodies.get(seg.body)?.position();
+        let frame = Pose::from_parts(
+            ps.transform_point(Vector::new(0.0, 0.0, strip.half_extents_m[2])),
+            ps.rotation,
+        );
+        let joint = FixedJointBuilder::new()
+            .local_frame1(pn.inverse() * frame)
+            .local_frame2(ps.inverse() * frame)
+            .contacts_enabled(false);
+        Some(physics.insert_impulse_joint(self.body, seg.body, joint))
+    }
+}
+
+/// Makes the banana's neck a body of its own on a bending, breakable joint (PeelNeck; see the
+/// module doc): the neck collider moves from the banana body to a new body at the banana's pose
+/// (same shape, material and collision groups, strip density), held at the neck's base by a
+/// spherical joint with spring motors. Updates `banana.neck` and sets `banana.neck_hinge`.
+/// Does nothing if the neck collider is gone.
+pub fn hinge_neck(physics: &mut PhysicsWorld, banana: &mut Banana, spec: NeckSpec) {
+    let Some((shape, rel, groups, user_data, friction)) = physics.colliders.get(banana.neck).map(|c| {
+        (
+            c.shared_shape().clone(),
+            c.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY),
+            c.collision_groups(),
+            c.user_data,
+            c.friction(),
+        )
+    }) else {
+        return;
+    };
+    let Some(pose) = physics.bodies.get(banana.body).map(|b| *b.position()) else {
+        return;
+    };
+    physics.remove_collider(banana.neck);
+    let body = physics.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(pose)
+            .linear_damping(1.0)
+            .angular_damping(2.0),
+    );
+    banana.neck = physics.insert_collider(
+        ColliderBuilder::new(shape)
+            .position(rel)
+            .density(SEGMENT_DENSITY)
+            .friction(friction)
+            .collision_groups(groups)
+            .user_data(user_data),
+        Some(body),
+    );
+    // The neck's base: where its capsule starts, on the banana's axis.
+    let base = banana.neck_base_local();
+    let mut joint = SphericalJointBuilder::new()
+        .local_anchor1(base)
+        .local_anchor2(base)
+        .contacts_enabled(false);
+    for axis in [JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ] {
+        joint = joint.motor_model(axis, MotorModel::ForceBased).motor_position(
+            axis,
+            0.0,
+            spec.stiffness_nm_per_rad,
+            spec.damping_nms_per_rad,
+        );
+    }
+    let joint = physics.insert_impulse_joint(banana.body, body, joint);
+    banana.neck_hinge = Some(NeckHinge {
+        body,
+        joint: Some(joint),
+        spec,
+        opened: false,
+        link: None,
+        link_torn: false,
+        bend_rad: 0.0,
+        max_bend_rad: 0.0,
+        max_link_shear_n: 0.0,
+    });
 }

@@ -31,6 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use serde::Serialize;
 
+pub mod neck_tasks;
 pub mod peel_tasks;
 
 /// PickCoin squeezes with the pad spring alone (about 0.3 N on a 22 mm coin, ample for 9 g):
@@ -840,6 +841,7 @@ pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> R
     match (task, subtask) {
         (TaskId::PickCoin, SubtaskId::PickCoin) => setup_pick_coin(seed, cfg),
         (TaskId::Banana, SubtaskId::GraspNeck) => setup_grasp_neck(seed, cfg),
+        (TaskId::Banana, SubtaskId::PeelNeck) => neck_tasks::setup_peel_neck(seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportLeft) => setup_support(ArmSide::Left, seed, cfg),
         (TaskId::Banana, SubtaskId::ReachRight) => peel_tasks::setup_reach(StripId::Right, seed, cfg),
@@ -906,6 +908,7 @@ pub fn score(subtask: SubtaskId, world: &World) -> f32 {
                 .is_some_and(|b| (b.rotation() * Vector::Z).z > 0.97);
             if touch && upright { 1.0 } else { 0.0 }
         }
+        SubtaskId::PeelNeck => neck_tasks::score_peel_neck(world),
         SubtaskId::ReachRight => peel_tasks::score_reach(world, StripId::Right),
         SubtaskId::PeelRight => peel_tasks::score_peel(world, StripId::Right),
         SubtaskId::Reposition => peel_tasks::score_reposition(world),

@@ -1,0 +1,460 @@
+//! Push* (hand-crafted) and PeelNeck: the banana's neck, grasped by the right hand after
+//! GraspNeck, pushed 30 mm to the left, then bent open and pulled down along the banana so that
+//! the neck strip peels off.
+//!
+//! # Push*
+//! The paper: "a pre-defined behavior that pushes the banana's neck 30 mm to the left between
+//! GraspNeck and PeelNeck was adopted to prevent the banana from tilting". [`push_step`] is that
+//! behaviour for the simulator's expert chain, tick by tick: the right hand's *executed* pose plus
+//! [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] (10 mm in world `-x` per 5 Hz tick, three ticks), the left
+//! hand holding. It is what the runtime's `gcda_runtime::sequencer::PushConfig` default does
+//! (`Command::Delta` of `offset_m / ticks` per tick, applied to the executed state); keep the two
+//! constants equal. No `(Banana, Push)` setup is provided: the simulated left grip is a rigid
+//! joint, so pushing the grasped neck 30 mm would fight it instead of turning the banana in the
+//! hand as the real gripper lets it (tried from PeelNeck's start, seeds 0-5: the push bent the
+//! hinged neck open every time). PeelNeck's start state therefore places the push's outcome
+//! directly: the banana turned in the left grip (about the grip point) so that the right hand's
+//! grip point on the neck sits 30 mm further in `-x`, the right hand closed on it.
+//!
+//! # PeelNeck start state
+//! As GraspNeck's banana (shape, left-hand pose, lean, yaw drawn as there; cloth, 0-3
+//! distractors), then the push (above); the neck hinged (see [`crate::peel`]: bends on a spring,
+//! snaps open at 0.30-0.40 rad, 0.08-0.12 N m/rad); the neck strip (concave side, facing the right
+//! arm, azimuth 0-0.2 rad, 10-12 mm wide, four segments, tear thresholds per episode) and the
+//! right and left strips on the banana, none opened yet; the pulp breaks when a right finger
+//! presses it above 12-16 N. The right hand is closed on the neck (4 N cap), its TCP 60-75 % of
+//! the neck's length below the tip, tool along the neck, its closing axis across the bend
+//! direction (within 0.3 rad). The closing ticks are not recorded. [`TaskConfig::banana_seed`]
+//! shares the banana between episodes as in the other peeling subtasks.
+//!
+//! # The expert (human-like)
+//! - Local (closed loop, force feedback): bend the neck over towards the neck strip, rotating
+//!   the grasp about the neck's base (re-read from the banana every tick) by 0.05-0.08 rad per
+//!   tick, slowing down as the wrist force rises (as a person does when the stem resists), until
+//!   the neck gives (the joint state: opened). At most [`MAX_BEND_TICKS`] ticks.
+//! - Global: from the pose where the neck opened, a min-jerk pull 2.5-3.5 cm out from the banana
+//!   (lifting the strip's top off the pulp) and then 1.0-1.2 strip lengths down along the
+//!   strip and away from the banana (factor 0.5-0.8), like a person pulling the neck down.
+//! - The operator looks at the neck's base while bending and at the peel's front (the top edge of
+//!   the highest segment still on the pulp) while pulling.
+//!
+//! # Labels and score
+//! Geometric label (`NeckOpened`): local until the neck has opened, global from the first
+//! recorded state with the neck open. Score (appendix): 1 if the neck was opened and every
+//! segment of the neck strip came off the pulp, 0.5 if the neck was opened (the strip not
+//! entirely peeled), 0 if the neck was crushed, the pulp broke, or nothing opened.
+
+use super::{Approach, ExpertCommand, HeldBananaHand, TaskConfig, TaskSetup, hold, pose_of};
+use crate::error::SimError;
+use crate::objects::{self, BananaShape};
+use crate::peel::{self, NeckSpec, PeelStrip, StripId, StripSpec, TearStrength};
+use crate::world::{ArmTarget, World, WorldConfig};
+use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+
+/// Push*'s total displacement of the right hand, world frame, metres: 30 mm to the robot's left.
+pub const PUSH_OFFSET_M: [f32; 3] = [-0.03, 0.0, 0.0];
+/// Ticks over which Push* spreads its displacement.
+pub const PUSH_TICKS: usize = 3;
+/// Most ticks of PeelNeck's bending (local) phase before the expert pulls anyway.
+pub const MAX_BEND_TICKS: usize = 20;
+/// Wrist force at which the bending expert has slowed to half its step, newtons.
+const FEEL_FORCE_N: f32 = 3.0;
+/// Gripper command while reaching into the neck before the (unrecorded) closing ticks.
+const PRESHAPE: f32 = 0.35;
+/// Natural frequency / damping ratio of dynamic-dynamic contacts (as in the other peeling worlds).
+const PEEL_CONTACT_HZ: f32 = 150.0;
+/// See [`PEEL_CONTACT_HZ`].
+const PEEL_CONTACT_DAMPING: f32 = 5.0;
+
+/// One tick of Push*: the right hand's executed pose moved by [`PUSH_OFFSET_M`] / [`PUSH_TICKS`],
+/// the gripper as it is (closed on the neck); the left hand at `left`.
+pub fn push_step(world: &World, left: ArmTarget) -> Bimanual<ArmTarget> {
+    let mut right = hold(world, ArmSide::Right);
+    for (p, d) in right.pose.position_m.iter_mut().zip(PUSH_OFFSET_M) {
+        *p += d / PUSH_TICKS as f32;
+    }
+    Bimanual::new(left, right)
+}
+
+/// Whether the banana's neck has been opened (PeelNeck's global/local boundary).
+pub fn neck_opened(world: &World) -> bool {
+    world.scene.banana.as_ref().is_some_and(|b| b.neck_opened())
+}
+
+/// Rotation by `angle` about `axis` through `pivot`, applied to `pose`.
+fn rotate_about(pose: Pose, pivot: Vector, axis: Vector, angle: f32) -> Pose {
+    let r = Rotation::from_axis_angle(axis, angle);
+    Pose::from_parts(pivot + r * (pose.translation - pivot), r * pose.rotation)
+}
+
+/// Push*'s outcome as a turn of the banana in the left grip: the axis and angle of the rotation
+/// about `pivot` (the left grip point) that moves `grasp` (the right hand's grip point on the
+/// neck) by [`PUSH_OFFSET_M`]'s length along its direction. The axis is `r x d` (`r = grasp -
+/// pivot`, `d` the offset), so the point moves in the plane of `r` and `d`; the angle is solved
+/// by a few Newton steps from the small-angle guess `|d| / |r x d^|` (being a turn, it also
+/// moves the point a few millimetres along `r`'s normal in that plane, up or down).
+fn push_turn(pivot: Vector, grasp: Vector) -> (Vector, f32) {
+    let r = grasp - pivot;
+    let d = Vector::from_array(PUSH_OFFSET_M);
+    let dir = d.normalize_or(-Vector::X);
+    let axis = r.cross(d).normalize_or(Vector::Y);
+    let mut angle = (d.length() / r.cross(dir).length().max(1e-3)).clamp(-1.0, 1.0);
+    for _ in 0..6 {
+        let rr = Rotation::from_axis_angle(axis, angle) * r;
+        let f = (rr - r).dot(dir) - d.length();
+        let df = axis.cross(rr).dot(dir);
+        if df.abs() < 1e-6 {
+            break;
+        }
+        angle = (angle - f / df).clamp(-1.0, 1.0);
+    }
+    (axis, angle)
+}
+
+/// The neck strip of the world.
+fn neck_strip(world: &World) -> Option<&PeelStrip> {
+    world.scene.strip(StripId::Neck)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum NeckPhase {
+    Bend(usize),
+    Pull(usize),
+    Done,
+}
+
+/// PeelNeck's expert (see the module doc).
+struct PeelNeckExpert {
+    phase: NeckPhase,
+    /// The closed grasp at the start, in the banana frame.
+    grasp_b: Pose,
+    /// The neck's base (the bend's pivot), banana frame.
+    pivot_b: Vector,
+    /// The bend axis, banana frame (bending by a positive angle tilts the neck's tip towards the
+    /// neck strip).
+    axis_b: Vector,
+    /// Outward normal of the neck strip at its top, banana frame.
+    normal_b: Vector,
+    bend_step_rad: f32,
+    bend_rad: f32,
+    out_len_m: f32,
+    out_ticks: usize,
+    pull_len_frac: f32,
+    pull_out: f32,
+    pull_ticks: usize,
+    pull: Option<[Approach; 2]>,
+    left: ArmTarget,
+    last: ArmTarget,
+}
+
+impl PeelNeckExpert {
+    fn banana_pose(world: &World) -> Pose {
+        world
+            .scene
+            .banana
+            .as_ref()
+            .and_then(|b| world.physics.bodies.get(b.body))
+            .map(|b| *b.position())
+            .unwrap_or(Pose::IDENTITY)
+    }
+
+    /// Where the operator looks: the neck's base while bending, the peel's front while pulling.
+    fn look(&self, world: &World) -> Vector {
+        let banana = Self::banana_pose(world);
+        let base = banana.transform_point(self.pivot_b);
+        if matches!(self.phase, NeckPhase::Bend(_)) {
+            return base;
+        }
+        neck_strip(world)
+            .and_then(|s| {
+                let k = s.segments.iter().position(|g| g.base.is_some())?;
+                let rest = s.rest_pose_in_world(&world.physics, k)?;
+                Some(rest.transform_point(Vector::new(0.0, 0.0, s.half_extents_m[2])))
+            })
+            .unwrap_or(base)
+    }
+
+    /// The two pull segments from the hand's current pose: out from the banana, then down along
+    /// the strip and away from it.
+    fn plan_pull(&self, world: &World) -> [Approach; 2] {
+        let banana = Self::banana_pose(world);
+        let start = world.tool_iso(ArmSide::Right);
+        let n = banana.rotation * self.normal_b;
+        // The neck axis is normal x bend axis; down the banana is against it.
+        let down_axis = -(banana.rotation * self.normal_b.cross(self.axis_b));
+        let (chord, len, mid_normal) = match neck_strip(world).and_then(|s| {
+            let last = s.segments.len().checked_sub(1)?;
+            let top = s.rest_pose_in_world(&world.physics, 0)?;
+            let bot = s.rest_pose_in_world(&world.physics, last)?;
+            let hl = s.half_extents_m[2];
+            let a = top.transform_point(Vector::new(0.0, 0.0, hl));
+            let b = bot.transform_point(Vector::new(0.0, 0.0, -hl));
+            let mid = s.rest_pose_in_world(&world.physics, last / 2)?;
+            Some((
+                (b - a).normalize_or(down_axis),
+                (b - a).length(),
+                mid.rotation * Vector::Y,
+            ))
+        }) {
+            Some(x) => x,
+            None => (down_axis, 0.1, n),
+        };
+        let mid = Pose::from_parts(start.translation + n * self.out_len_m, start.rotation);
+        let dir = (chord + mid_normal * self.pull_out).normalize_or(chord);
+        let goal = Pose::from_parts(mid.translation + dir * (len * self.pull_len_frac), start.rotation);
+        let seg = |start, goal, ticks| Approach {
+            start,
+            goal,
+            via_m: Vector::ZERO,
+            ticks,
+            warp: 1.0,
+            gripper_from: 1.0,
+            gripper_to: 1.0,
+        };
+        [seg(start, mid, self.out_ticks), seg(mid, goal, self.pull_ticks)]
+    }
+
+    fn pull_step(&mut self, world: &World, k: usize) -> ArmTarget {
+        let [out, down] = match self.pull {
+            Some(p) => p,
+            None => {
+                let p = self.plan_pull(world);
+                self.pull = Some(p);
+                p
+            }
+        };
+        let (pose, gripper) = if k < out.ticks {
+            out.at(k)
+        } else {
+            down.at(k - out.ticks)
+        };
+        self.phase = if k + 1 >= out.ticks + down.ticks {
+            NeckPhase::Done
+        } else {
+            NeckPhase::Pull(k + 1)
+        };
+        ArmTarget { pose, gripper }
+    }
+}
+
+impl super::Expert for PeelNeckExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        if matches!(self.phase, NeckPhase::Bend(_)) && neck_opened(world) {
+            // The neck gave: from here on the peeling pull (global).
+            self.phase = NeckPhase::Pull(0);
+        }
+        let look = self.look(world);
+        let mut done = false;
+        let right = match self.phase {
+            NeckPhase::Bend(k) => {
+                // Bend a little further, more slowly the harder the stem resists.
+                let f = Vector::from_array(world.force_torque().force_n).length();
+                let slow = 1.0 - 0.5 * (f / FEEL_FORCE_N).clamp(0.0, 1.0);
+                self.bend_rad += self.bend_step_rad * slow;
+                self.phase = if k + 1 >= MAX_BEND_TICKS {
+                    NeckPhase::Pull(0)
+                } else {
+                    NeckPhase::Bend(k + 1)
+                };
+                let banana = Self::banana_pose(world);
+                let g = banana * rotate_about(self.grasp_b, self.pivot_b, self.axis_b, self.bend_rad);
+                ArmTarget {
+                    pose: pose_of(g.translation, g.rotation),
+                    gripper: 1.0,
+                }
+            }
+            NeckPhase::Pull(k) => self.pull_step(world, k),
+            NeckPhase::Done => {
+                done = true;
+                self.last
+            }
+        };
+        self.last = right;
+        ExpertCommand {
+            targets: Bimanual::new(self.left, right),
+            look_at_m: look,
+            done,
+        }
+    }
+}
+
+/// PeelNeck (see the module doc).
+pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    // The banana: its own stream (shared between episodes with `banana_seed`).
+    let mut brng = ChaCha8Rng::seed_from_u64(cfg.banana_seed.unwrap_or(seed) ^ 0x9ec4_ba7a);
+    let table = objects::random_table(&mut brng);
+    let shape = BananaShape::random(&mut brng);
+    let left0 = HeldBananaHand::GRASP_NECK.draw(&mut brng);
+    let bend = shape.length_m / shape.curvature_radius_m;
+    let lean = brng.random_range(0.65..0.85) * bend + brng.random_range(-0.1..0.1);
+    let yaw = brng.random_range(-0.5..0.5);
+    let width = brng.random_range(0.010..0.012);
+    let spec = |id, azimuth_rad: f32, rng: &mut ChaCha8Rng| StripSpec {
+        id,
+        azimuth_rad,
+        width_m: width,
+        segments: 4,
+        opened: false,
+        flap_angle_rad: 0.0,
+        present: true,
+        strength: TearStrength::random(rng),
+    };
+    let neck_azimuth = brng.random_range(0.0..0.2);
+    let strips = [
+        spec(StripId::Neck, neck_azimuth, &mut brng),
+        spec(
+            StripId::Right,
+            -std::f32::consts::FRAC_PI_2 + brng.random_range(-0.2..0.2),
+            &mut brng,
+        ),
+        spec(StripId::Left, std::f32::consts::FRAC_PI_2, &mut brng),
+    ];
+    let neck_spec = NeckSpec::random(&mut brng);
+    let pulp_crush_n = brng.random_range(12.0..16.0);
+    let n_d = brng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    let mut drng = ChaCha8Rng::seed_from_u64(brng.random());
+    // The hand and the expert: the episode's stream.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9ec4_0417);
+    let grip_depth_frac = rng.random_range(0.6..0.75);
+    let yaw_jitter = rng.random_range(-0.3..0.3);
+
+    // Where the banana is before and after the push (the left hand as commanded; World::new puts
+    // it there exactly).
+    let left_iso = crate::world::pose_to_iso(&left0.pose);
+    let banana_rot = Rotation::from_rotation_z(yaw) * Rotation::from_rotation_y(-lean);
+    let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
+    let (grip_local, _) = shape.axis_at(0.25 * shape.length_m);
+    let before = Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot);
+    let (top, tangent) = shape.axis_at(shape.length_m);
+    let tip_local = top + tangent * (shape.neck_length_m + shape.thickness_m * 0.3);
+    let grasp_local = tip_local - tangent * (grip_depth_frac * shape.neck_length_m);
+    // Push*: the banana turns in the left grip so that the grasp point moves 30 mm to the left.
+    let (push_axis, angle) = push_turn(grip_world, before.transform_point(grasp_local));
+    let banana_pose = rotate_about(before, grip_world, push_axis, angle);
+    // The grasp on the pushed neck: tool z down the neck, closing axis across the bend direction.
+    let axis_w = banana_pose.rotation * tangent;
+    let s_top = shape.length_m * 0.985;
+    let normal_local = peel::surface_normal(&shape, s_top, neck_azimuth);
+    let n_local = (normal_local - tangent * normal_local.dot(tangent)).normalize_or(Vector::X);
+    let bend_axis_local = tangent.cross(n_local).normalize_or(Vector::Y);
+    let z = -axis_w;
+    let x = Rotation::from_axis_angle(axis_w, yaw_jitter) * (banana_pose.rotation * bend_axis_local);
+    let y = z.cross(x);
+    let grasp_rot = Rotation::from_mat3(&Matrix::from_cols(x, y, z)).normalize();
+    let grasp = Pose::from_parts(banana_pose.transform_point(grasp_local), grasp_rot);
+    let right0 = ArmState {
+        pose: pose_of(grasp.translation, grasp.rotation),
+        gripper: PRESHAPE,
+    };
+
+    let wcfg = WorldConfig {
+        seed: seed ^ 0x5eed_9ec4,
+        ..cfg.world
+    };
+    let mut world = World::new(wcfg, &Bimanual::new(left0, right0), table)?;
+    world.physics.integration_parameters.contact_softness =
+        SpringCoefficients::new(PEEL_CONTACT_HZ, PEEL_CONTACT_DAMPING);
+    world.set_gripper_max_force(ArmSide::Right, cfg.neck_grip_force_n);
+    let left_iso = world.tool_iso(ArmSide::Left);
+    let mut banana = objects::add_banana(&mut world.physics, &shape, banana_pose);
+    peel::hinge_neck(&mut world.physics, &mut banana, neck_spec);
+    banana.pulp_crush_force_n = pulp_crush_n;
+    world.physics.insert_impulse_joint(
+        world.hand_body(ArmSide::Left),
+        banana.body,
+        FixedJointBuilder::new()
+            .local_frame1(left_iso.inverse() * banana_pose)
+            .local_frame2(Pose::IDENTITY)
+            .contacts_enabled(false),
+    );
+    for spec in &strips {
+        let strip = peel::add_strip(&mut world.physics, banana.body, &shape, spec);
+        world.scene.strips.push(strip);
+    }
+    let pivot_b = banana.neck_base_local();
+    world.scene.banana = Some(banana);
+    let lp = left0.pose.position_m;
+    let rp = right0.pose.position_m;
+    let avoid = [[lp[0], lp[1]], [rp[0], rp[1]], [0.25, -0.05], [-0.32, -0.05]];
+    world.scene.distractors = objects::add_distractors(&mut world.physics, n_d, &avoid, 0.09, &mut drng);
+    // Close on the neck (GraspNeck's last ticks; not recorded).
+    let left = ArmTarget::from(left0);
+    let closed = ArmTarget {
+        pose: right0.pose,
+        gripper: 1.0,
+    };
+    for _ in 0..2 {
+        world.step_tick(&Bimanual::new(left, closed))?;
+    }
+    let grasp_b = PeelNeckExpert::banana_pose(&world).inverse() * world.tool_iso(ArmSide::Right);
+    let expert = PeelNeckExpert {
+        phase: NeckPhase::Bend(0),
+        grasp_b,
+        pivot_b,
+        axis_b: bend_axis_local,
+        normal_b: n_local,
+        bend_step_rad: rng.random_range(0.05..0.08),
+        bend_rad: 0.0,
+        out_len_m: rng.random_range(0.025..0.035),
+        out_ticks: rng.random_range(3..5),
+        pull_len_frac: rng.random_range(1.0..1.2),
+        pull_out: rng.random_range(0.5..0.8),
+        pull_ticks: rng.random_range(7..10),
+        pull: None,
+        left,
+        last: hold(&world, ArmSide::Right),
+    };
+    Ok(TaskSetup {
+        look_start_m: world.tool_iso(ArmSide::Right).translation,
+        world,
+        expert: Box::new(expert),
+        effective_arm: ArmSide::Right,
+        effective_finger: None,
+        case: HardToReachCase::Normal,
+    })
+}
+
+/// PeelNeck's score (see the module doc).
+pub(super) fn score_peel_neck(world: &World) -> f32 {
+    let Some(banana) = world.scene.banana.as_ref() else {
+        return 0.0;
+    };
+    if banana.neck_broken || banana.pulp_broken || !banana.neck_opened() {
+        0.0
+    } else if neck_strip(world).is_some_and(|s| s.entirely_torn()) {
+        1.0
+    } else {
+        0.5
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The turn moves the grasp point 30 mm to the left for grasp points 10-20 cm above the
+    /// grip, leaning either way; being a turn, it also moves it up or down (up to 14 mm for a
+    /// banana leaning 0.5 rad to the right) and, for a point off the `x`-`z` plane, by up to
+    /// 2 mm along `y`.
+    #[test]
+    fn push_turn_moves_the_grasp_point_thirty_millimetres_left() {
+        let pivot = Vector::new(-0.07, 0.05, 0.12);
+        for (dx, dy, dz) in [
+            (0.0, 0.0, 0.15),
+            (0.04, -0.02, 0.12),
+            (-0.03, 0.03, 0.18),
+            (0.06, 0.0, 0.1),
+        ] {
+            let grasp = pivot + Vector::new(dx, dy, dz);
+            let (axis, angle) = push_turn(pivot, grasp);
+            let moved = rotate_about(Pose::from_parts(grasp, Rotation::IDENTITY), pivot, axis, angle);
+            let d = moved.translation - grasp;
+            let want = Vector::from_array(PUSH_OFFSET_M);
+            assert!((d.x - want.x).abs() < 1e-4, "{d:?}");
+            assert!(d.y.abs() < 0.002 && d.z.abs() < 0.015, "{d:?}");
+        }
+    }
+}
