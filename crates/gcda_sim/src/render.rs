@@ -163,11 +163,20 @@ pub struct RenderOptions {
     pub max_distance_m: f32,
 }
 
+/// The bench's lighting: an overhead key light slightly behind the table (`light_dir` points from
+/// the scene towards it) with hard shadows, as under a room's ceiling lights. Shadows are on by
+/// default because they are the height cue a teleoperator (and a network) has in a real camera
+/// image: the hand's shadow falls below it in the image and meets the fingertips when they touch
+/// the table. Without them the last centimetre of a descent is invisible from one view: at the
+/// `sim` preset a 12 mm height change moves the fingertips ~2 px in the image, the same as a
+/// 12 mm move away from the camera, and stereo disparity changes by ~0.2 px (session-5
+/// diagnosis of PickCoin's local network stopping above the coin). Cost: one shadow ray per lit
+/// hit (`cargo bench -p gcda_sim --bench step`).
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
-            shadows: false,
-            light_dir: [0.3, -0.4, 1.0],
+            shadows: true,
+            light_dir: [0.0, 0.25, 1.0],
             ambient: 0.35,
             background_rgb: [30, 30, 40],
             global_supersample: 1,
@@ -175,6 +184,9 @@ impl Default for RenderOptions {
         }
     }
 }
+
+/// Length of a shadow ray, metres (the arms reach at most ~0.9 m above the table).
+const SHADOW_RAY_M: f32 = 1.2;
 
 fn shade(world: &PhysicsWorld, ray: &Ray, opts: &RenderOptions, light: Vector) -> [f32; 3] {
     let qp = world.query_pipeline();
@@ -195,7 +207,9 @@ fn shade(world: &PhysicsWorld, ray: &Ray, opts: &RenderOptions, light: Vector) -
     let mut lam = n.dot(light).max(0.0);
     if opts.shadows && lam > 0.0 {
         let shadow_ray = Ray::new(p + n * 1e-3 + light * 4e-3, light);
-        if qp.cast_ray(&shadow_ray, opts.max_distance_m, true).is_some() {
+        // Nothing on the bench stands higher than ~1 m above a lit surface; the short ray keeps
+        // the shadow test's BVH traversal to the objects that can cast one.
+        if qp.cast_ray(&shadow_ray, SHADOW_RAY_M, true).is_some() {
             lam = 0.0;
         }
     }

@@ -111,6 +111,12 @@ pub struct Schedule {
     pub gaze: usize,
     /// Global / local action network epochs.
     pub action: usize,
+    /// Global action network epochs where they differ from `action` (`None`: `action`). The
+    /// quickstart sets it: on its 120-demo PickCoin set the global network's best validation loss
+    /// came at epoch 4 of 12 (session 4, `runs/qs5`), and those 8 further epochs were 4.9 of its
+    /// 18 training minutes.
+    #[serde(default)]
+    pub global: Option<usize>,
     /// ATC / NSC / case classifier epochs.
     pub classifier: usize,
     /// Gaze predictor learning rate.
@@ -162,6 +168,7 @@ impl Schedule {
                 Self {
                     gaze: e,
                     action: e,
+                    global: None,
                     classifier: e,
                     gaze_lr: 1e-4,
                     action_lr: 1e-5,
@@ -172,6 +179,7 @@ impl Schedule {
             Preset::Sim => Self {
                 gaze: 6,
                 action: 8,
+                global: None,
                 classifier: 3,
                 gaze_lr: 1e-3,
                 action_lr: 1e-3,
@@ -181,6 +189,7 @@ impl Schedule {
             Preset::Tiny => Self {
                 gaze: 2,
                 action: 2,
+                global: None,
                 classifier: 2,
                 gaze_lr: 1e-3,
                 action_lr: 1e-3,
@@ -195,6 +204,7 @@ impl Schedule {
         Self {
             gaze: epochs,
             action: epochs,
+            global: None,
             classifier: epochs,
             ..self
         }
@@ -203,7 +213,8 @@ impl Schedule {
     fn epochs(&self, kind: NetworkKind) -> usize {
         match kind {
             NetworkKind::Gaze => self.gaze,
-            NetworkKind::Global | NetworkKind::Local => self.action,
+            NetworkKind::Global => self.global.unwrap_or(self.action),
+            NetworkKind::Local => self.action,
             NetworkKind::Atc | NetworkKind::Nsc | NetworkKind::Case => self.classifier,
         }
     }
@@ -893,4 +904,27 @@ fn plot_network(metrics: &MetricsLog, run: &RunDir, name: &str) -> Result<()> {
         metrics.plot(name, m, &dir.join(format!("{name}_{m}.png")))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn global_epochs_override_only_the_global_network() {
+        let base = Schedule::for_preset(Preset::Sim, SubtaskId::PickCoin);
+        assert_eq!(base.epochs(NetworkKind::Global), base.action);
+        let s = Schedule {
+            global: Some(5),
+            action: 12,
+            ..base
+        };
+        assert_eq!(s.epochs(NetworkKind::Global), 5);
+        assert_eq!(s.epochs(NetworkKind::Local), 12);
+        // Manifests written before the field existed still load.
+        let mut v = serde_json::to_value(base).unwrap();
+        assert!(v.as_object_mut().unwrap().remove("global").is_some());
+        let old: Schedule = serde_json::from_value(v).unwrap();
+        assert_eq!(old, base);
+    }
 }

@@ -33,8 +33,9 @@ pub struct QuickstartArgs {
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
     pub trials: usize,
-    /// Epochs of the action networks and the gaze predictor (the ATC gets 1/6, at least 1: on the
-    /// 120-demo set it reached 99.3% validation accuracy after 2 epochs, 99.7% after 4).
+    /// Epochs of the local-action network and the gaze predictor (the ATC gets 1/6, at least 1: on
+    /// the 120-demo set it reached 99.3% validation accuracy after 2 epochs, 99.7% after 4; the
+    /// global-action network 5/12, at least 1: its best validation loss came at epoch 4 of 12).
     #[arg(long, default_value_t = 12)]
     pub epochs: usize,
     /// Seed.
@@ -101,10 +102,13 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     schedule.action = args.epochs.max(1);
     schedule.gaze = args.epochs.max(1);
     schedule.classifier = (args.epochs / 6).max(1);
+    let global_epochs = (args.epochs * 5 / 12).max(1);
+    schedule.global = Some(global_epochs);
     println!(
-        "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}) into {}",
+        "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}/{}) into {}",
         schedule.gaze,
         schedule.classifier,
+        global_epochs,
         schedule.action,
         models.display()
     );
