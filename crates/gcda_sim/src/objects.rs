@@ -384,7 +384,7 @@ pub fn add_thin(
 const PLACEMENT_TRIES: usize = 2000;
 
 /// Adds `n` distractor objects on the table, kept at least `clear_m` from each point in `avoid`
-/// and from each other. A distractor that finds no free spot in [`PLACEMENT_TRIES`] draws is left
+/// and from each other. A distractor that finds no free spot in `PLACEMENT_TRIES` (2,000) draws is left
 /// out (not seen with up to 7 in any simulated subtask: `tests/distractors.rs`).
 pub fn add_distractors(
     physics: &mut PhysicsWorld,

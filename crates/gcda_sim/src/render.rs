@@ -265,7 +265,7 @@ pub fn render_raw(world: &PhysicsWorld, rig: &StereoRig, opts: &RenderOptions) -
 }
 
 /// The global stereo image rendered directly at `preset.global`, `opts.global_supersample` rays
-/// per pixel and axis (default 1: point-sampled). Cheaper than [`render_views`] but not the
+/// per pixel and axis (default 1: point-sampled). Cheaper than [`render_global_as_runtime`] but not the
 /// runtime's resized image ([`render_global_as_runtime`]): for pictures, not for datasets.
 pub fn render_global(
     world: &PhysicsWorld,

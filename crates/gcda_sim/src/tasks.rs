@@ -13,13 +13,14 @@
 //! the paper's failure mode is "not accurately supporting the bowl") score 1 when a pad of the
 //! effective hand touches the bowl's wall and the bowl still stands upright.
 //!
+//! PeelNeck and Push* (the neck bent open and peeled after GraspNeck) are in [`neck_tasks`];
 //! ReachRight, PeelRight, Reposition, ReachLeft and PeelLeft (the peels of a banana after
 //! PeelNeck, with the hard-to-reach cases of ReachRight and ReachLeft) are in [`peel_tasks`],
 //! with their scores.
 //!
-//! Simulated: PickCoin (coin or memory card), GraspNeck, SupportRight, SupportLeft, ReachRight,
-//! PeelRight, Reposition, ReachLeft, PeelLeft. Every other subtask returns
-//! [`SimError::UnsupportedSubtask`].
+//! Simulated: PickCoin (coin or memory card), GraspNeck, PeelNeck, SupportRight, SupportLeft,
+//! ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft (Push* as [`neck_tasks::push_step`]).
+//! Every other subtask (GraspBanana, PickUp, Move) returns [`SimError::UnsupportedSubtask`].
 
 use crate::error::SimError;
 use crate::objects::{self, Banana, BananaShape, ThinKind};

@@ -14,7 +14,7 @@
 //! - Reposition: the right strip has been peeled off (PeelRight; only its pulp shows), the right
 //!   hand is parked away as in ReachRight; the left hand still holds the banana upright.
 //! - ReachLeft: the state after Reposition: the right strip is gone and the left hand has rolled
-//!   the banana about its tool axis by 80-100 degrees and raised it 5-8 cm (see [`Repose`]), so
+//!   the banana about its tool axis by 80-100 degrees and raised it 5-8 cm (see `Repose`), so
 //!   the banana lies about horizontally, its neck towards the robot, and the left strip faces up
 //!   (and the camera). The right hand starts as in ReachRight, with the same hard-to-reach cases.
 //! - PeelLeft: the end state of the ReachLeft expert on the same seed (run unrecorded).
@@ -755,7 +755,7 @@ pub(super) fn score_peel(world: &World, id: StripId) -> f32 {
 }
 
 /// Reposition's expert (global only): a min-jerk roll and lift of the left hand to the banana's
-/// [`Repose`] (8-12 ticks, a small bow through a via point), the right hand holding still.
+/// `Repose` (8-12 ticks, a small bow through a via point), the right hand holding still.
 struct RepositionExpert {
     k: usize,
     approach: Approach,
@@ -800,7 +800,7 @@ fn parked_right_hand(rng: &mut ChaCha8Rng) -> ArmState {
 }
 
 /// Reposition: the banana upright in the left hand after PeelRight (right strip gone, right hand
-/// parked away as in ReachRight), then the left hand's roll (see the module doc and [`Repose`]).
+/// parked away as in ReachRight), then the left hand's roll (see the module doc and `Repose`).
 pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let bstart = banana_start(cfg.banana_seed.unwrap_or(seed), cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4e90_0417);
