@@ -56,9 +56,8 @@ def main():
     for row in torch_rows:
         for kind, group, key in [("inference b1", "infer", "infer_b1_ms"),
                                  ("train step b16", "train_b16", "train_b16_ms")]:
+            # criterion writes group "infer/paper" as the directory "infer_paper".
             burn = criterion_ms(target, f"{group}_{row['preset']}", row["network"])
-            if burn is None:
-                burn = criterion_ms(target, f"{group}/{row['preset']}", row["network"])
             pt = row[key]
             ratio = f"{burn / pt:.2f}" if burn and pt else "-"
             lines.append(f"| {row['network']} {kind} | {row['preset']} | "

@@ -203,6 +203,46 @@ impl Approach {
     }
 }
 
+/// A pull with the gripper closed in two straight minimum-jerk legs, out from the surface and
+/// then along the peel: the global phase of the PeelNeck, PeelRight and PeelLeft experts.
+#[derive(Debug, Clone, Copy)]
+struct ClosedPull {
+    out: Approach,
+    along: Approach,
+}
+
+impl ClosedPull {
+    /// From `start` to `mid` over `out_ticks`, then to `goal` over `along_ticks`.
+    fn new(start: Pose, mid: Pose, goal: Pose, out_ticks: usize, along_ticks: usize) -> Self {
+        let leg = |start, goal, ticks| Approach {
+            start,
+            goal,
+            via_m: Vector::ZERO,
+            ticks,
+            warp: 1.0,
+            gripper_from: 1.0,
+            gripper_to: 1.0,
+        };
+        Self {
+            out: leg(start, mid, out_ticks),
+            along: leg(mid, goal, along_ticks),
+        }
+    }
+
+    /// Tick `k` of the pull: its target and whether it is the last tick.
+    fn step(&self, k: usize) -> (ArmTarget, bool) {
+        let (pose, gripper) = if k < self.out.ticks {
+            self.out.at(k)
+        } else {
+            self.along.at(k - self.out.ticks)
+        };
+        (
+            ArmTarget { pose, gripper },
+            k + 1 >= self.out.ticks + self.along.ticks,
+        )
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 enum Phase {
     Approach(usize),

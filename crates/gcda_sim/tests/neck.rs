@@ -194,15 +194,7 @@ fn pulling_the_opened_neck_sideways_tears_it_half_way() {
         let s = st.world.scene.strip(StripId::Neck).unwrap();
         s.segment_pose(&st.world.physics, 0).unwrap().rotation * Vector::X
     };
-    let left = ArmTarget::from(st.world.state().left);
-    for _ in 0..6 {
-        let mut t = ArmTarget::from(st.world.state().right);
-        for (p, a) in t.pose.position_m.iter_mut().zip([across.x, across.y, across.z]) {
-            *p += 0.01 * a;
-        }
-        t.gripper = 1.0;
-        st.world.step_tick(&Bimanual::new(left, t)).unwrap();
-    }
+    common::pull_right_closed(&mut st.world, across.to_array(), 6).unwrap();
     let hinge = st
         .world
         .scene

@@ -292,15 +292,7 @@ fn sideways_pull_tears_half_way(sub: SubtaskId, id: StripId) {
     // Then pull across the strip instead of along it.
     let (_, flap) = border_of(&setup, sub).unwrap();
     let across = flap.rotation * Vector::X;
-    let left = ArmTarget::from(setup.world.state().left);
-    for _ in 0..6 {
-        let mut t = ArmTarget::from(setup.world.state().right);
-        for (p, a) in t.pose.position_m.iter_mut().zip([across.x, across.y, across.z]) {
-            *p += 0.01 * a;
-        }
-        t.gripper = 1.0;
-        setup.world.step_tick(&Bimanual::new(left, t)).unwrap();
-    }
+    common::pull_right_closed(&mut setup.world, across.to_array(), 6).unwrap();
     let strip = setup.world.scene.strip(id).unwrap();
     assert!(strip.links_torn() > 0, "{sub}: the strip tore");
     assert!(strip.bottom_attached(), "{sub}: its bottom stays on the pulp");

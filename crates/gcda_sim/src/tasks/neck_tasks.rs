@@ -44,7 +44,7 @@
 //! segment of the neck strip came off the pulp, 0.5 if the neck was opened (the strip not
 //! entirely peeled), 0 if the neck was crushed, the pulp broke, or nothing opened.
 
-use super::{Approach, ExpertCommand, HeldBananaHand, TaskConfig, TaskSetup, hold, pose_of};
+use super::{ClosedPull, ExpertCommand, HeldBananaHand, TaskConfig, TaskSetup, hold, pose_of};
 use crate::error::SimError;
 use crate::objects::{self, BananaShape};
 use crate::peel::{self, NeckSpec, PeelStrip, StripId, StripSpec, TearStrength};
@@ -145,7 +145,7 @@ struct PeelNeckExpert {
     pull_len_frac: f32,
     pull_out: f32,
     pull_ticks: usize,
-    pull: Option<[Approach; 2]>,
+    pull: Option<ClosedPull>,
     left: ArmTarget,
     last: ArmTarget,
 }
@@ -179,7 +179,7 @@ impl PeelNeckExpert {
 
     /// The two pull segments from the hand's current pose: out from the banana, then down along
     /// the strip and away from it.
-    fn plan_pull(&self, world: &World) -> [Approach; 2] {
+    fn plan_pull(&self, world: &World) -> ClosedPull {
         let banana = Self::banana_pose(world);
         let start = world.tool_iso(ArmSide::Right);
         let n = banana.rotation * self.normal_b;
@@ -205,20 +205,11 @@ impl PeelNeckExpert {
         let mid = Pose::from_parts(start.translation + n * self.out_len_m, start.rotation);
         let dir = (chord + mid_normal * self.pull_out).normalize_or(chord);
         let goal = Pose::from_parts(mid.translation + dir * (len * self.pull_len_frac), start.rotation);
-        let seg = |start, goal, ticks| Approach {
-            start,
-            goal,
-            via_m: Vector::ZERO,
-            ticks,
-            warp: 1.0,
-            gripper_from: 1.0,
-            gripper_to: 1.0,
-        };
-        [seg(start, mid, self.out_ticks), seg(mid, goal, self.pull_ticks)]
+        ClosedPull::new(start, mid, goal, self.out_ticks, self.pull_ticks)
     }
 
     fn pull_step(&mut self, world: &World, k: usize) -> ArmTarget {
-        let [out, down] = match self.pull {
+        let pull = match self.pull {
             Some(p) => p,
             None => {
                 let p = self.plan_pull(world);
@@ -226,17 +217,13 @@ impl PeelNeckExpert {
                 p
             }
         };
-        let (pose, gripper) = if k < out.ticks {
-            out.at(k)
-        } else {
-            down.at(k - out.ticks)
-        };
-        self.phase = if k + 1 >= out.ticks + down.ticks {
+        let (target, last) = pull.step(k);
+        self.phase = if last {
             NeckPhase::Done
         } else {
             NeckPhase::Pull(k + 1)
         };
-        ArmTarget { pose, gripper }
+        target
     }
 }
 

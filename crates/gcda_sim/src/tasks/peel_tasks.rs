@@ -43,8 +43,8 @@
 //!   an object, and the left strip and the pulp are intact; else 0.
 
 use super::{
-    Approach, ExpertCommand, HeldBananaHand, Phase, TaskConfig, TaskSetup, clamp_norm, hold, pose_of,
-    random_approach, tool_down, touching,
+    Approach, ClosedPull, ExpertCommand, HeldBananaHand, Phase, TaskConfig, TaskSetup, clamp_norm, hold,
+    pose_of, random_approach, tool_down, touching,
 };
 use crate::error::SimError;
 use crate::objects::{self, BananaShape};
@@ -560,7 +560,7 @@ struct PeelExpert {
     pull_len_m: f32,
     pull_out: f32,
     pull_ticks: usize,
-    pull: Option<[Approach; 2]>,
+    pull: Option<ClosedPull>,
     /// Hold the closed pinch one more tick before the pull (PeelRight). PeelLeft starts pulling
     /// at the tick the gripper is closed: paper-silent; every held tick adds actuation noise and
     /// creep to a rigid 6 N pinch on a flap hinged at a joint that tears at 1-1.7 N of shear; in a
@@ -620,7 +620,7 @@ impl super::Expert for PeelExpert {
                 t
             }
             Phase::Lift(k) => {
-                let [out, down] = match self.pull {
+                let pull = match self.pull {
                     Some(p) => p,
                     None => {
                         // First out along the flap (the pinch's friction carries that pull, and it
@@ -639,31 +639,14 @@ impl super::Expert for PeelExpert {
                             + (rest.rotation * Vector::Y) * self.pull_out)
                             .normalize_or(-Vector::Z);
                         let goal = Pose::from_parts(mid.translation + dir * self.pull_len_m, start.rotation);
-                        let seg = |start, goal, ticks| Approach {
-                            start,
-                            goal,
-                            via_m: Vector::ZERO,
-                            ticks,
-                            warp: 1.0,
-                            gripper_from: 1.0,
-                            gripper_to: 1.0,
-                        };
-                        let p = [seg(start, mid, self.out_ticks), seg(mid, goal, self.pull_ticks)];
+                        let p = ClosedPull::new(start, mid, goal, self.out_ticks, self.pull_ticks);
                         self.pull = Some(p);
                         p
                     }
                 };
-                let (pose, g) = if k < out.ticks {
-                    out.at(k)
-                } else {
-                    down.at(k - out.ticks)
-                };
-                self.phase = if k + 1 >= out.ticks + down.ticks {
-                    Phase::Done
-                } else {
-                    Phase::Lift(k + 1)
-                };
-                ArmTarget { pose, gripper: g }
+                let (target, last) = pull.step(k);
+                self.phase = if last { Phase::Done } else { Phase::Lift(k + 1) };
+                target
             }
             Phase::Done => {
                 done = true;

@@ -28,3 +28,23 @@ pub fn episode_hash(e: &gcda_data::Episode) -> u64 {
     }
     h.finish()
 }
+
+/// Moves the right hand 10 mm along the unit vector `dir` (world frame) in each of `ticks` ticks,
+/// gripper closed, the left hand holding still: the wrong-direction pull of the tear tests.
+#[allow(dead_code)] // experts.rs includes this module but pulls nothing
+pub fn pull_right_closed(
+    world: &mut gcda_sim::World,
+    dir: [f32; 3],
+    ticks: usize,
+) -> Result<(), gcda_sim::SimError> {
+    let left = gcda_sim::world::ArmTarget::from(world.state().left);
+    for _ in 0..ticks {
+        let mut t = gcda_sim::world::ArmTarget::from(world.state().right);
+        for (p, a) in t.pose.position_m.iter_mut().zip(dir) {
+            *p += 0.01 * a;
+        }
+        t.gripper = 1.0;
+        world.step_tick(&gcda_types::Bimanual::new(left, t))?;
+    }
+    Ok(())
+}
