@@ -321,6 +321,17 @@ fn open_data_file(root: &Path, rel: &str, info: &Info, start: u64) -> Result<Dat
             return Err(DataError::parquet(&path, "negative row count in row group"));
         }
         for c in rg.columns() {
+            // `byte_range` panics on negative offsets (corrupt footers carry any value).
+            let start = c.dictionary_page_offset().unwrap_or(c.data_page_offset());
+            if start < 0 || c.compressed_size() < 0 {
+                return Err(DataError::parquet(
+                    &path,
+                    format!(
+                        "column chunk {} has a negative offset or size (corrupt footer)",
+                        c.column_path()
+                    ),
+                ));
+            }
             let (s, l) = c.byte_range();
             if s.checked_add(l).is_none_or(|e| e > file_len) {
                 return Err(DataError::parquet(

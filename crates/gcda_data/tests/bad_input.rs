@@ -396,3 +396,26 @@ proptest! {
         }
     }
 }
+
+/// Found by the proptest below (one case in ~10^4): a flipped bit in the footer made a column
+/// chunk's offset negative, and parquet's `byte_range` panics on that instead of erroring.
+#[test]
+fn a_negative_column_offset_in_the_footer_is_an_error() {
+    for foreign in [true, false] {
+        let (_t, root) = copy(foreign);
+        let path = root.join(data0());
+        assert!(apply(
+            &path,
+            &Corruption::Xor {
+                at: 0.8450162545202573,
+                mask: 129
+            }
+        ));
+        let opened = std::panic::catch_unwind(|| Dataset::open(&root).map(|_| ()));
+        let Ok(opened) = opened else {
+            panic!("open panicked")
+        };
+        let e = opened.unwrap_err().to_string();
+        assert!(e.contains(data0()), "{e}");
+    }
+}

@@ -20,6 +20,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&out)?;
     for (task, sub, name, seed) in [
         (TaskId::PickCoin, SubtaskId::PickCoin, "pick_coin", 3u64),
+        (TaskId::Banana, SubtaskId::GraspBanana, "grasp_banana", 8),
+        (TaskId::Banana, SubtaskId::PickUp, "pick_up", 8),
         (TaskId::Banana, SubtaskId::GraspNeck, "grasp_neck", 4),
         (TaskId::Banana, SubtaskId::PeelNeck, "peel_neck", 4),
         (TaskId::MoveBowl, SubtaskId::SupportLeft, "support_left", 5),
@@ -39,7 +41,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let opts = RenderOptions::default();
             let at_end = matches!(
                 sub,
-                SubtaskId::PeelNeck | SubtaskId::PeelRight | SubtaskId::Reposition | SubtaskId::PeelLeft
+                SubtaskId::GraspBanana
+                    | SubtaskId::PickUp
+                    | SubtaskId::PeelNeck
+                    | SubtaskId::PeelRight
+                    | SubtaskId::Reposition
+                    | SubtaskId::PeelLeft
             );
             for _ in 0..cfg.task.max_ticks {
                 let cmd = setup.expert.step(&setup.world);

@@ -48,6 +48,8 @@ pub struct ThinObject {
 /// The banana.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Banana {
+    /// Its shape (the body frame of [`BananaShape::axis_at`] is the body's frame).
+    pub shape: BananaShape,
     /// The banana body (all capsules and the neck are its colliders).
     pub body: RigidBodyHandle,
     /// The neck collider.
@@ -128,6 +130,11 @@ pub struct Scene {
     pub bowl: Option<Bowl>,
     /// Peel strips on the banana (empty unless a peeling subtask added them).
     pub strips: Vec<PeelStrip>,
+    /// The table top's collider (set by [`crate::World::new`]).
+    pub table: Option<ColliderHandle>,
+    /// Hardest press of any finger of each arm on the table top since the episode began,
+    /// newtons (GraspBanana's "collides with the table").
+    pub table_press_n: Bimanual<f32>,
 }
 
 impl Scene {
@@ -249,9 +256,12 @@ impl Scene {
                 }
             }
             if banana.pulp_crush_force_n.is_finite() && !banana.pulp_broken {
-                // The hardest press of one finger on the pulp (all body capsules together).
+                // The hardest press of one finger of either hand on the pulp (all body capsules
+                // together; the left fingers touch it only when the banana is not in a rigid
+                // grip, GraspBanana and PickUp).
                 let press = fr
                     .iter()
+                    .chain(fingers.get(ArmSide::Left).iter())
                     .map(|&f| {
                         banana
                             .body_colliders
@@ -281,6 +291,18 @@ impl Scene {
         }
         for strip in &mut self.strips {
             strip.after_substep(physics, dt);
+        }
+        if let Some(table) = self.table {
+            for side in ArmSide::BOTH {
+                let press = fingers
+                    .get(side)
+                    .iter()
+                    .filter_map(|&f| physics.contact_pair(f, table))
+                    .map(|p| p.total_impulse_magnitude() / dt)
+                    .fold(0.0f32, f32::max);
+                let m = self.table_press_n.get_mut(side);
+                *m = m.max(press);
+            }
         }
     }
 }
@@ -513,6 +535,15 @@ impl BananaShape {
         }
     }
 
+    /// Radius of the body capsule that covers arc length `s` (the body is six capsules, thickest
+    /// in the middle), metres.
+    pub fn radius_at(&self, s: f32) -> f32 {
+        const N: f32 = 6.0;
+        let k = (s / self.length_m * N).floor().clamp(0.0, N - 1.0);
+        let mid = (k + 0.5) / N;
+        self.thickness_m * (0.55 + 0.45 * (std::f32::consts::PI * mid).sin())
+    }
+
     /// Point and unit tangent of the body axis at arc length `s` (banana frame: the bottom end at
     /// the origin, growing along `+z`, bending towards `+x`).
     pub fn axis_at(&self, s: f32) -> (Vector, Vector) {
@@ -552,8 +583,7 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         let s1 = shape.length_m * (k + 1) as f32 / n as f32;
         let (a, _) = shape.axis_at(s0);
         let (b, _) = shape.axis_at(s1);
-        let mid = (k as f32 + 0.5) / n as f32;
-        let radius = shape.thickness_m * (0.55 + 0.45 * (std::f32::consts::PI * mid).sin());
+        let radius = shape.radius_at(0.5 * (s0 + s1));
         body_colliders.push(
             physics.insert_collider(
                 ColliderBuilder::capsule_from_endpoints(a, b, radius)
@@ -586,6 +616,7 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
         Some(body),
     );
     Banana {
+        shape: *shape,
         body,
         neck,
         neck_tip_local: tip,

@@ -18,9 +18,12 @@
 //! PeelNeck, with the hard-to-reach cases of ReachRight and ReachLeft) are in [`peel_tasks`],
 //! with their scores.
 //!
-//! Simulated: PickCoin (coin or memory card), GraspNeck, PeelNeck, SupportRight, SupportLeft,
-//! ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft (Push* as [`neck_tasks::push_step`]).
-//! Every other subtask (GraspBanana, PickUp, Move) returns [`SimError::UnsupportedSubtask`].
+//! GraspBanana and PickUp (the banana on the table, grasped and picked up by the left hand) are
+//! in [`banana_tasks`].
+//!
+//! Simulated: PickCoin (coin or memory card), GraspBanana, PickUp, GraspNeck, PeelNeck,
+//! SupportRight, SupportLeft, ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft (Push* as
+//! [`neck_tasks::push_step`]). MoveBowl's Move returns [`SimError::UnsupportedSubtask`].
 
 use crate::error::SimError;
 use crate::objects::{self, Banana, BananaShape, ThinKind};
@@ -32,12 +35,22 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use serde::Serialize;
 
+pub mod banana_tasks;
 pub mod neck_tasks;
 pub mod peel_tasks;
 
 /// PickCoin squeezes with the pad spring alone (about 0.3 N on a 22 mm coin, ample for 9 g):
 /// a firmer squeeze pops a 2 mm coin out from between flat pads in rapier.
 const THIN_GRIP_FORCE_N: f32 = 0.0;
+
+/// Natural frequency of dynamic-dynamic contacts in the worlds where a hand grips the banana
+/// (its peel, neck or body), Hz. Pinching between two dynamic fingers is a dynamic-dynamic
+/// contact: rapier's default softness for those (30 Hz) lets 2.5 N push a 12 g pad millimetres
+/// into a peel and through it (and a 10 N grip 13 mm into the banana's body, measured in
+/// PickUp); 150 Hz keeps a 6 N pinch about 1 mm deep.
+pub(crate) const GRIP_CONTACT_HZ: f32 = 150.0;
+/// Damping ratio of those contacts (rapier: 10).
+pub(crate) const GRIP_CONTACT_DAMPING: f32 = 5.0;
 
 /// Options of the task generators.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -881,6 +894,8 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
 pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     match (task, subtask) {
         (TaskId::PickCoin, SubtaskId::PickCoin) => setup_pick_coin(seed, cfg),
+        (TaskId::Banana, SubtaskId::GraspBanana) => banana_tasks::setup_grasp_banana(seed, cfg),
+        (TaskId::Banana, SubtaskId::PickUp) => banana_tasks::setup_pick_up(seed, cfg),
         (TaskId::Banana, SubtaskId::GraspNeck) => setup_grasp_neck(seed, cfg),
         (TaskId::Banana, SubtaskId::PeelNeck) => neck_tasks::setup_peel_neck(seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
@@ -949,6 +964,8 @@ pub fn score(subtask: SubtaskId, world: &World) -> f32 {
                 .is_some_and(|b| (b.rotation() * Vector::Z).z > 0.97);
             if touch && upright { 1.0 } else { 0.0 }
         }
+        SubtaskId::GraspBanana => banana_tasks::score_grasp_banana(world),
+        SubtaskId::PickUp => banana_tasks::score_pick_up(world),
         SubtaskId::PeelNeck => neck_tasks::score_peel_neck(world),
         SubtaskId::ReachRight => peel_tasks::score_reach(world, StripId::Right),
         SubtaskId::PeelRight => peel_tasks::score_peel(world, StripId::Right),

@@ -312,7 +312,7 @@ impl World {
             groups::OBJECT | groups::FINGERS_LEFT | groups::FINGERS_RIGHT | groups::HELD_LEFT,
             InteractionTestMode::And,
         );
-        physics.insert_collider(
+        let table_collider = physics.insert_collider(
             ColliderBuilder::cuboid(0.9, 0.65, 0.02)
                 .translation(Vector::new(0.0, 0.15, -0.02))
                 .friction(0.4)
@@ -435,7 +435,10 @@ impl World {
         let mut world = World {
             physics,
             config,
-            scene: Scene::default(),
+            scene: Scene {
+                table: Some(table_collider),
+                ..Scene::default()
+            },
             rig,
             ur5,
             arms: Bimanual::new(left, right),

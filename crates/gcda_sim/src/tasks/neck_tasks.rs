@@ -64,10 +64,6 @@ pub const MAX_BEND_TICKS: usize = 20;
 const FEEL_FORCE_N: f32 = 3.0;
 /// Gripper command while reaching into the neck before the (unrecorded) closing ticks.
 const PRESHAPE: f32 = 0.35;
-/// Natural frequency / damping ratio of dynamic-dynamic contacts (as in the other peeling worlds).
-const PEEL_CONTACT_HZ: f32 = 150.0;
-/// See [`PEEL_CONTACT_HZ`].
-const PEEL_CONTACT_DAMPING: f32 = 5.0;
 
 /// One tick of Push*: the right hand's executed pose moved by [`PUSH_OFFSET_M`] / [`PUSH_TICKS`],
 /// the gripper as it is (closed on the neck); the left hand at `left`.
@@ -343,7 +339,7 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     };
     let mut world = World::new(wcfg, &Bimanual::new(left0, right0), table)?;
     world.physics.integration_parameters.contact_softness =
-        SpringCoefficients::new(PEEL_CONTACT_HZ, PEEL_CONTACT_DAMPING);
+        SpringCoefficients::new(super::GRIP_CONTACT_HZ, super::GRIP_CONTACT_DAMPING);
     world.set_gripper_max_force(ArmSide::Right, cfg.neck_grip_force_n);
     let left_iso = world.tool_iso(ArmSide::Left);
     let mut banana = objects::add_banana(&mut world.physics, &shape, banana_pose);

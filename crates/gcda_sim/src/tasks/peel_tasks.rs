@@ -74,11 +74,6 @@ const CLEAR_M: f32 = 0.0025;
 /// it; with the contact stiffness below even 0.2 mm pushes about 1 N, near the peel force).
 const PRESS_M: f32 = 0.0;
 
-/// Natural frequency of dynamic-dynamic contacts in the peeling worlds, Hz (rapier: 30).
-const PEEL_CONTACT_HZ: f32 = 150.0;
-/// Damping ratio of those contacts (rapier: 10).
-const PEEL_CONTACT_DAMPING: f32 = 5.0;
-
 /// Everything random about the banana start of ReachRight/PeelRight, drawn from the banana
 /// stream so that several episodes can share one banana ([`TaskConfig::banana_seed`]).
 #[derive(Debug, Clone)]
@@ -253,7 +248,7 @@ fn build_world(
     // softness for those (30 Hz) lets 2.5 N push a pad millimetres into the peel and through it;
     // 150 Hz keeps the 6 N pinch about 1 mm deep in the 5 mm peel.
     world.physics.integration_parameters.contact_softness =
-        SpringCoefficients::new(PEEL_CONTACT_HZ, PEEL_CONTACT_DAMPING);
+        SpringCoefficients::new(super::GRIP_CONTACT_HZ, super::GRIP_CONTACT_DAMPING);
     world.set_gripper_max_force(ArmSide::Right, cfg.peel_grip_force_n);
     let banana_rot = Rotation::from_rotation_z(b.yaw) * Rotation::from_rotation_y(-b.lean);
     let left_iso = world.tool_iso(ArmSide::Left);
