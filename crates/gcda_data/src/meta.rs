@@ -342,9 +342,15 @@ impl GcdaMeta {
             return Ok(None);
         }
         let me: Self = read_json(&path, "GC-DA metadata")?;
-        if let Some(want) = &me.self_sha256
-            && me.content_sha256(&path)? != *want
-        {
+        // Every gcda writer records the self checksum: a missing one means a damaged key (a
+        // flipped bit turned `self_sha256` into an unknown key, found by the corruption proptest).
+        let Some(want) = &me.self_sha256 else {
+            return Err(DataError::json(
+                &path,
+                "field 'self_sha256' is missing (every gcda writer records it: the file was corrupted or edited)",
+            ));
+        };
+        if me.content_sha256(&path)? != *want {
             return Err(DataError::json(
                 &path,
                 "self_sha256 does not match the content (file corrupted or edited)",

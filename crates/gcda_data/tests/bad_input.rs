@@ -419,3 +419,15 @@ fn a_negative_column_offset_in_the_footer_is_an_error() {
         assert!(e.contains(data0()), "{e}");
     }
 }
+
+/// Found by the proptest (one case in ~10^4): one flipped bit renamed `self_sha256` to an
+/// unknown key, and the self check was skipped.
+#[test]
+fn a_damaged_self_checksum_key_is_an_error() {
+    let (_t, root) = copy(false);
+    let path = root.join(col::GCDA_META_PATH);
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.replace("\"self_sha256\"", "\"self_sha356\"")).unwrap();
+    let e = Dataset::open(&root).unwrap_err().to_string();
+    assert!(e.contains("gcda.json") && e.contains("self_sha256"), "{e}");
+}
