@@ -124,7 +124,28 @@ pub struct GripperConfig {
     pub tool_length_m: f32,
     /// Fastest finger speed, metres per second (a parallel gripper closes at 0.02-0.15 m/s).
     pub finger_speed_m_per_s: f32,
+    /// Depth of a groove across each pad's inner face, metres; 0: flat pads. The paper re-designed
+    /// the left gripper to be concave "so that the robot can grasp the banana more stably"; a
+    /// concave pad here is the flat pad with two lips standing `concave_m` proud of its inner
+    /// face, 2 mm and 26 mm from the fingertip, so a body lying across the pad (the banana, its
+    /// axis along the pad's width) sits in the groove between them and is held at four contact
+    /// lines instead of two. See [`GripperConfig::concave_left`].
+    #[serde(default)]
+    pub concave_m: f32,
 }
+
+impl GripperConfig {
+    /// Grooved pads of [`CONCAVE_DEPTH_M`], for the left hand (the paper's concave gripper).
+    pub fn concave_left() -> Self {
+        Self {
+            concave_m: CONCAVE_DEPTH_M,
+            ..Self::default()
+        }
+    }
+}
+
+/// Groove depth of the concave pads, metres.
+pub const CONCAVE_DEPTH_M: f32 = 0.004;
 
 impl Default for GripperConfig {
     fn default() -> Self {
@@ -134,6 +155,7 @@ impl Default for GripperConfig {
             finger_half_extents_m: [0.005, 0.011, 0.028],
             tool_length_m: 0.16,
             finger_speed_m_per_s: 0.12,
+            concave_m: 0.0,
         }
     }
 }
@@ -166,6 +188,29 @@ impl Default for WorldConfig {
             seed: 0,
         }
     }
+}
+
+/// A finger's collision shape in the finger body's frame (its centre; the pad's inner face at
+/// `x = inward * fx`, the fingertip at `z = +fz`): a cuboid, or with
+/// [`GripperConfig::concave_m`] the cuboid plus two lips on the inner face (a compound).
+fn pad_shape(cfg: &GripperConfig, inward: f32) -> SharedShape {
+    let [fx, fy, fz] = cfg.finger_half_extents_m;
+    if cfg.concave_m <= 0.0 {
+        return SharedShape::cuboid(fx, fy, fz);
+    }
+    let d = cfg.concave_m;
+    let lip_half_z = 0.002;
+    let lip = |from_tip: f32| {
+        (
+            Pose::from_translation(Vector::new(inward * (fx + 0.5 * d), 0.0, fz - from_tip)),
+            SharedShape::cuboid(0.5 * d, fy, lip_half_z),
+        )
+    };
+    SharedShape::compound(vec![
+        (Pose::IDENTITY, SharedShape::cuboid(fx, fy, fz)),
+        lip(lip_half_z),
+        lip(0.026),
+    ])
 }
 
 /// What one arm is asked to do this tick.
@@ -394,7 +439,7 @@ impl World {
                         .angular_damping(5.0),
                 );
                 finger_colliders[k] = physics.insert_collider(
-                    ColliderBuilder::cuboid(fx, fy, fz)
+                    ColliderBuilder::new(pad_shape(&cfg, -s))
                         .mass(FINGER_MASS_KG)
                         .friction(1.5)
                         // Min: the pads grip objects (>= 1.0) but slide on the table (0.4).

@@ -7,6 +7,7 @@
 
 use gcda_sim::collect::{CollectConfig, episode_seed, run_episode};
 use gcda_sim::tasks::{self, TaskSetup, score};
+use gcda_sim::world::GripperConfig;
 use gcda_types::{ActionTypeLabel, ArmSide, SubtaskId, TaskId, VisionPreset};
 mod common;
 use common::episode_hash;
@@ -108,13 +109,64 @@ fn pick_up_expert_lifts_the_banana_upright() {
     assert!(s >= 0.95, "PickUp expert mean score {s}");
 }
 
+/// The left hand with the paper's concave pads.
+fn concave() -> CollectConfig {
+    let mut cfg = no_images();
+    cfg.task.world.gripper.left = GripperConfig::concave_left();
+    cfg
+}
+
+/// PickUp run by its expert: how far the banana turned in the grip (relative rotation of banana
+/// and hand, start to end), radians, and the score.
+#[cfg(test)]
+fn pick_up_slip(seed: u64, cfg: &CollectConfig) -> (f32, f32) {
+    let mut st = setup(SubtaskId::PickUp, seed, cfg);
+    let rel = |st: &TaskSetup| {
+        let b = st.world.scene.banana.as_ref().unwrap();
+        let body = st.world.physics.bodies.get(b.body).unwrap();
+        st.world.tool_iso(ArmSide::Left).rotation.inverse() * body.rotation()
+    };
+    let r0 = rel(&st);
+    run_expert(&mut st, cfg.task.max_ticks);
+    let r1 = rel(&st);
+    (
+        (r0.inverse() * r1).to_axis_angle().1,
+        score(SubtaskId::PickUp, &st.world),
+    )
+}
+
+#[test]
+fn concave_left_pads_grasp_and_pick_up_the_banana() {
+    let cfg = concave();
+    for (subtask, seed) in [(SubtaskId::GraspBanana, 1111), (SubtaskId::PickUp, 2222)] {
+        let s = mean_score(subtask, &cfg, 4, seed, false);
+        assert!(s >= 0.95, "{} with concave pads: mean score {s}", subtask.name());
+    }
+}
+
 #[test]
 #[ignore = "50 episodes; run in release"]
 fn fifty_episode_scores() {
-    for (subtask, seed) in [(SubtaskId::GraspBanana, 3303), (SubtaskId::PickUp, 4404)] {
-        let s = mean_score(subtask, &no_images(), 50, seed, false);
-        println!("{}: mean score over 50 episodes {s}", subtask.name());
-        assert!(s >= 0.95, "{} expert mean score {s}", subtask.name());
+    for (pads, cfg) in [("flat", no_images()), ("concave", concave())] {
+        for (subtask, seed) in [(SubtaskId::GraspBanana, 3303), (SubtaskId::PickUp, 4404)] {
+            let s = mean_score(subtask, &cfg, 50, seed, false);
+            println!(
+                "{} ({pads} left pads): mean score over 50 episodes {s}",
+                subtask.name()
+            );
+            assert!(s >= 0.95, "{} expert mean score {s}", subtask.name());
+        }
+        let slips: Vec<f32> = (0..50)
+            .map(|i| pick_up_slip(episode_seed(4404, i), &cfg).0.to_degrees())
+            .collect();
+        let mut sorted = slips.clone();
+        sorted.sort_by(f32::total_cmp);
+        println!(
+            "pick-up ({pads} left pads): banana turned in the grip by {:.1} deg on average, median {:.1}, max {:.1}",
+            slips.iter().sum::<f32>() / 50.0,
+            sorted[25],
+            sorted[49]
+        );
     }
 }
 

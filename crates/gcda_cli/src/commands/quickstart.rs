@@ -155,6 +155,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             record: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
+            concave_left: false,
         },
     )?;
     let trials_s = t_trials.elapsed().as_secs_f64();

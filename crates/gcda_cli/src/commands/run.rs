@@ -65,6 +65,10 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
+    /// Give the simulator's left hand the paper's concave pads (as `gcda sim collect
+    /// --concave-left`; evaluate with the gripper the demonstrations were recorded with).
+    #[arg(long)]
+    pub concave_left: bool,
 }
 
 /// What [`closed_loop_trials`] runs and writes besides its result.
@@ -87,6 +91,8 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`super::oracle`]).
     pub oracle_gaze: bool,
+    /// The simulator's left hand has concave pads ([`gcda_sim::world::GripperConfig::concave_left`]).
+    pub concave_left: bool,
 }
 
 /// One subtask of one trial.
@@ -188,6 +194,7 @@ pub fn closed_loop_trials(
         record,
         max_steps,
         oracle_gaze,
+        concave_left,
     } = *options;
     let mut writer = match record {
         Some(dir) => Some(
@@ -226,7 +233,10 @@ pub fn closed_loop_trials(
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_prefix(format!("run {}", task.name()));
-    let cfg = CollectConfig::new(preset);
+    let mut cfg = CollectConfig::new(preset);
+    if concave_left {
+        cfg.task.world.gripper.left = gcda_sim::world::GripperConfig::concave_left();
+    }
     let mut out = Vec::with_capacity(trials);
     let mut successes = 0;
     for i in 0..trials {
@@ -418,6 +428,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             record: args.record.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
+            concave_left: args.concave_left,
         },
     )?;
     for t in &trials {

@@ -95,6 +95,10 @@ pub enum SimCommand {
         /// experiments), drawn per episode.
         #[arg(long, default_value = "0-3", value_parser = parse_distractors)]
         distractors: [usize; 2],
+        /// Give the left hand the paper's concave pads (grooved, for a steadier banana grip; see
+        /// `gcda_sim::world::GripperConfig::concave_left`). Evaluate with `gcda run --concave-left`.
+        #[arg(long)]
+        concave_left: bool,
     },
     /// Render a start scene as PNGs: raw stereo with gaze and fovea drawn, global and foveated views.
     Render {
@@ -167,8 +171,12 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             case,
             banana_seed,
             distractors,
+            concave_left,
         } => {
             let mut cfg = CollectConfig::new(preset.preset());
+            if *concave_left {
+                cfg.task.world.gripper.left = gcda_sim::world::GripperConfig::concave_left();
+            }
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
             cfg.task.distractors = *distractors;
