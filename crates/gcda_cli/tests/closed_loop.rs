@@ -151,7 +151,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             record: Some(&rec),
             max_steps: 40,
             oracle_gaze: false,
-            concave_left: false,
+            scene: Default::default(),
         },
     )
     .unwrap();
@@ -190,7 +190,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
                 record: None,
                 max_steps: 12,
                 oracle_gaze,
-                concave_left: false,
+                scene: Default::default(),
             },
         )
         .unwrap();

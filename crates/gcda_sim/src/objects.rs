@@ -307,7 +307,58 @@ impl Scene {
     }
 }
 
-/// A table cloth: a random colour, plain or checkered.
+/// Which set of table cloths a scene draws from: the paper's robustness experiment trains on
+/// known backgrounds and tests on novel ones as well.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Backdrop {
+    /// The cloths demonstrations are recorded on: six muted colours (+-15 per channel), plain or
+    /// checkered (30-80 mm cells).
+    #[default]
+    Known,
+    /// Cloths no demonstration shows: six saturated or extreme colours (red, teal, purple,
+    /// orange, off-white, near-black; +-15 per channel), plain or striped (15-50 mm diagonal
+    /// stripes, a pattern no known cloth has).
+    Novel,
+}
+
+/// A table cloth from `backdrop`'s set.
+pub fn random_table_in(backdrop: Backdrop, rng: &mut impl Rng) -> Material {
+    match backdrop {
+        Backdrop::Known => random_table(rng),
+        Backdrop::Novel => {
+            // Each at least 155 (L1) from every known colour, so that with both jitters no
+            // novel cloth comes within 65 of a known one (`tests/backdrop.rs`).
+            let palette = [
+                [200, 40, 40],
+                [10, 170, 160],
+                [130, 30, 190],
+                [230, 140, 20],
+                [235, 235, 225],
+                [30, 30, 35],
+            ];
+            let rgb = jittered(palette[rng.random_range(0..palette.len())], rng);
+            let pattern = if rng.random_bool(0.5) {
+                Pattern::Stripes {
+                    width_mm: rng.random_range(15..=50),
+                }
+            } else {
+                Pattern::Plain
+            };
+            Material { rgb, pattern }
+        }
+    }
+}
+
+fn jittered(rgb: [u8; 3], rng: &mut impl Rng) -> [u8; 3] {
+    let jitter = |c: u8, j: i32| (c as i32 + j).clamp(0, 255) as u8;
+    [
+        jitter(rgb[0], rng.random_range(-15..=15)),
+        jitter(rgb[1], rng.random_range(-15..=15)),
+        jitter(rgb[2], rng.random_range(-15..=15)),
+    ]
+}
+
+/// A table cloth of the known set ([`Backdrop::Known`]): a random colour, plain or checkered.
 pub fn random_table(rng: &mut impl Rng) -> Material {
     let palette = [
         [150, 120, 90],
@@ -317,13 +368,7 @@ pub fn random_table(rng: &mut impl Rng) -> Material {
         [170, 160, 150],
         [100, 80, 70],
     ];
-    let rgb = palette[rng.random_range(0..palette.len())];
-    let jitter = |c: u8, j: i32| (c as i32 + j).clamp(0, 255) as u8;
-    let rgb = [
-        jitter(rgb[0], rng.random_range(-15..=15)),
-        jitter(rgb[1], rng.random_range(-15..=15)),
-        jitter(rgb[2], rng.random_range(-15..=15)),
-    ];
+    let rgb = jittered(palette[rng.random_range(0..palette.len())], rng);
     let pattern = if rng.random_bool(0.5) {
         Pattern::Checker {
             cell_mm: rng.random_range(30..=80),

@@ -59,6 +59,9 @@ pub struct TaskConfig {
     pub world: WorldConfig,
     /// PickCoin's object.
     pub thin: ThinKind,
+    /// The table cloths scenes draw from (known: the demonstrations'; novel: the robustness
+    /// experiment's unseen backgrounds).
+    pub backdrop: objects::Backdrop,
     /// Finger force cap used for PickCoin, newtons.
     pub thin_grip_force_n: f32,
     /// Finger force cap used for GraspNeck, newtons (the neck breaks at 8-10 N of squeeze).
@@ -86,6 +89,7 @@ impl Default for TaskConfig {
         Self {
             world: WorldConfig::default(),
             thin: ThinKind::Coin,
+            backdrop: objects::Backdrop::Known,
             thin_grip_force_n: THIN_GRIP_FORCE_N,
             neck_grip_force_n: 4.0,
             distractors: [0, 3],
@@ -395,7 +399,7 @@ impl Expert for PickCoinExpert {
 
 fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let table = objects::random_table(&mut rng);
+    let table = objects::random_table_in(cfg.backdrop, &mut rng);
     let left0 = ArmState {
         pose: tool_down([-0.32, -0.05, 0.30], 0.0),
         gripper: 0.0,
@@ -613,7 +617,7 @@ impl Expert for GraspNeckExpert {
 
 fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let table = objects::random_table(&mut rng);
+    let table = objects::random_table_in(cfg.backdrop, &mut rng);
     let shape = BananaShape::random(&mut rng);
     // Left hand holds the banana (the state after PickUp), tool pointing to the right.
     let left0 = HeldBananaHand::GRASP_NECK.draw(&mut rng);
@@ -798,7 +802,7 @@ impl Expert for SupportExpert {
 
 fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ((side == ArmSide::Left) as u64) << 40);
-    let table = objects::random_table(&mut rng);
+    let table = objects::random_table_in(cfg.backdrop, &mut rng);
     let xy = [rng.random_range(-0.05..0.06), rng.random_range(0.04..0.16)];
     let radius = rng.random_range(0.06..0.08);
     let height = rng.random_range(0.05..0.07);

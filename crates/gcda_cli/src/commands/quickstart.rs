@@ -77,7 +77,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     print!("      {report}");
 
     println!("[3/6] pictures");
-    let mut files = render_scene(task, subtask, args.seed, preset, &pictures)?;
+    let mut files = render_scene(task, subtask, args.seed, preset, &Default::default(), &pictures)?;
     let sheet = gcda_data::view(&data, 0, &gcda_data::ViewOptions::default())?;
     let sheet_file = pictures.join("episode_000000.png");
     gcda_data::write_png(&sheet_file, &sheet)?;
@@ -155,7 +155,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             record: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
-            concave_left: false,
+            scene: Default::default(),
         },
     )?;
     let trials_s = t_trials.elapsed().as_secs_f64();

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::rc::Rc;
 
-use super::sim::PresetArg;
+use super::sim::{PresetArg, SceneArgs};
 
 /// Arguments of `gcda run`.
 #[derive(Debug, Args)]
@@ -65,10 +65,10 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
-    /// Give the simulator's left hand the paper's concave pads (as `gcda sim collect
-    /// --concave-left`; evaluate with the gripper the demonstrations were recorded with).
-    #[arg(long)]
-    pub concave_left: bool,
+    /// The simulator's backdrop, object and gripper (as `gcda sim collect`'s; evaluate with the
+    /// gripper the demonstrations were recorded with).
+    #[command(flatten)]
+    pub scene: SceneArgs,
 }
 
 /// What [`closed_loop_trials`] runs and writes besides its result.
@@ -91,8 +91,8 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`super::oracle`]).
     pub oracle_gaze: bool,
-    /// The simulator's left hand has concave pads ([`gcda_sim::world::GripperConfig::concave_left`]).
-    pub concave_left: bool,
+    /// Backdrop, object and gripper of the simulated scenes.
+    pub scene: SceneArgs,
 }
 
 /// One subtask of one trial.
@@ -194,7 +194,7 @@ pub fn closed_loop_trials(
         record,
         max_steps,
         oracle_gaze,
-        concave_left,
+        scene,
     } = *options;
     let mut writer = match record {
         Some(dir) => Some(
@@ -234,9 +234,7 @@ pub fn closed_loop_trials(
     );
     bar.set_prefix(format!("run {}", task.name()));
     let mut cfg = CollectConfig::new(preset);
-    if concave_left {
-        cfg.task.world.gripper.left = gcda_sim::world::GripperConfig::concave_left();
-    }
+    scene.apply(&mut cfg);
     let mut out = Vec::with_capacity(trials);
     let mut successes = 0;
     for i in 0..trials {
@@ -428,7 +426,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             record: args.record.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
-            concave_left: args.concave_left,
+            scene: args.scene,
         },
     )?;
     for t in &trials {

@@ -57,6 +57,61 @@ impl CaseArg {
     }
 }
 
+/// Scene options shared by `gcda sim collect` and `gcda run --sim` (evaluate on the scenes you
+/// mean: the same gripper as the demonstrations, known or novel objects and backgrounds for the
+/// paper's robustness experiment).
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct SceneArgs {
+    /// Table cloths: `known` (the demonstrations') or `novel` (colours and a pattern no known
+    /// cloth has).
+    #[arg(long, value_enum, default_value_t = BackdropArg::Known)]
+    pub backdrop: BackdropArg,
+    /// PickCoin's object: `coin` or the novel `memory-card`.
+    #[arg(long, value_enum, default_value_t = ObjectArg::Coin)]
+    pub object: ObjectArg,
+    /// Give the left hand the paper's concave pads (grooved, for a steadier banana grip; see
+    /// `gcda_sim::world::GripperConfig::concave_left`).
+    #[arg(long)]
+    pub concave_left: bool,
+}
+
+impl SceneArgs {
+    /// Writes the options into a collection config.
+    pub fn apply(&self, cfg: &mut CollectConfig) {
+        cfg.task.backdrop = match self.backdrop {
+            BackdropArg::Known => gcda_sim::objects::Backdrop::Known,
+            BackdropArg::Novel => gcda_sim::objects::Backdrop::Novel,
+        };
+        cfg.task.thin = match self.object {
+            ObjectArg::Coin => gcda_sim::objects::ThinKind::Coin,
+            ObjectArg::MemoryCard => gcda_sim::objects::ThinKind::MemoryCard,
+        };
+        if self.concave_left {
+            cfg.task.world.gripper.left = gcda_sim::world::GripperConfig::concave_left();
+        }
+    }
+}
+
+/// Table cloth set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum BackdropArg {
+    /// The demonstrations' cloths.
+    #[default]
+    Known,
+    /// Unseen cloths.
+    Novel,
+}
+
+/// PickCoin's object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum ObjectArg {
+    /// A coin.
+    #[default]
+    Coin,
+    /// An SD memory card (novel).
+    MemoryCard,
+}
+
 /// `gcda sim` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum SimCommand {
@@ -95,10 +150,9 @@ pub enum SimCommand {
         /// experiments), drawn per episode.
         #[arg(long, default_value = "0-3", value_parser = parse_distractors)]
         distractors: [usize; 2],
-        /// Give the left hand the paper's concave pads (grooved, for a steadier banana grip; see
-        /// `gcda_sim::world::GripperConfig::concave_left`). Evaluate with `gcda run --concave-left`.
-        #[arg(long)]
-        concave_left: bool,
+        /// Backdrop, object and gripper (evaluate with the same `gcda run` options).
+        #[command(flatten)]
+        scene: SceneArgs,
     },
     /// Render a start scene as PNGs: raw stereo with gaze and fovea drawn, global and foveated views.
     Render {
@@ -117,6 +171,9 @@ pub enum SimCommand {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
+        /// Backdrop, object and gripper.
+        #[command(flatten)]
+        scene: SceneArgs,
     },
     /// Re-execute a recorded episode in the simulator and report where it ends.
     Replay {
@@ -171,12 +228,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             case,
             banana_seed,
             distractors,
-            concave_left,
+            scene,
         } => {
             let mut cfg = CollectConfig::new(preset.preset());
-            if *concave_left {
-                cfg.task.world.gripper.left = gcda_sim::world::GripperConfig::concave_left();
-            }
+            scene.apply(&mut cfg);
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
             cfg.task.distractors = *distractors;
@@ -197,8 +252,9 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             seed,
             preset,
             out,
+            scene,
         } => {
-            for f in render_scene(*task, *subtask, *seed, preset.preset(), out)? {
+            for f in render_scene(*task, *subtask, *seed, preset.preset(), scene, out)? {
                 println!("{}", f.display());
             }
             Ok(ExitCode::SUCCESS)
@@ -308,10 +364,12 @@ pub fn render_scene(
     subtask: SubtaskId,
     seed: u64,
     preset: VisionPreset,
+    scene: &SceneArgs,
     out: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let cfg = CollectConfig::new(preset);
+    let mut cfg = CollectConfig::new(preset);
+    scene.apply(&mut cfg);
     let views = gcda_sim::collect::scene_views(task, subtask, seed, &cfg)?;
     let mut files = Vec::new();
     for (name, img) in [

@@ -115,7 +115,7 @@ fn table_scene(
     cfg: &TaskConfig,
     left0: impl FnOnce(&mut ChaCha8Rng) -> ArmState,
 ) -> Result<(World, TableBanana, ArmState, ArmState), SimError> {
-    let table = objects::random_table(rng);
+    let table = objects::random_table_in(cfg.backdrop, rng);
     let shape = BananaShape::random(rng);
     let left0 = left0(rng);
     let right0 = ArmState {

@@ -268,7 +268,7 @@ impl super::Expert for PeelNeckExpert {
 pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     // The banana: its own stream (shared between episodes with `banana_seed`).
     let mut brng = ChaCha8Rng::seed_from_u64(cfg.banana_seed.unwrap_or(seed) ^ 0x9ec4_ba7a);
-    let table = objects::random_table(&mut brng);
+    let table = objects::random_table_in(cfg.backdrop, &mut brng);
     let shape = BananaShape::random(&mut brng);
     let left0 = HeldBananaHand::GRASP_NECK.draw(&mut brng);
     let bend = shape.length_m / shape.curvature_radius_m;

@@ -104,7 +104,7 @@ impl BananaStart {
 
 fn banana_start(seed: u64, cfg: &TaskConfig) -> BananaStart {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xba7a_7ee1);
-    let table = objects::random_table(&mut rng);
+    let table = objects::random_table_in(cfg.backdrop, &mut rng);
     let shape = BananaShape::random(&mut rng);
     let left0 = HeldBananaHand::PEELING.draw(&mut rng);
     let bend = shape.length_m / shape.curvature_radius_m;
