@@ -25,6 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (TaskId::Banana, SubtaskId::GraspNeck, "grasp_neck", 4),
         (TaskId::Banana, SubtaskId::PeelNeck, "peel_neck", 4),
         (TaskId::MoveBowl, SubtaskId::SupportLeft, "support_left", 5),
+        (TaskId::MoveBowl, SubtaskId::Move, "move_bowl", 5),
         (TaskId::Banana, SubtaskId::ReachRight, "reach_right", 6),
         (TaskId::Banana, SubtaskId::PeelRight, "peel_right", 6),
         (TaskId::Banana, SubtaskId::Reposition, "reposition", 7),
@@ -43,6 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 sub,
                 SubtaskId::GraspBanana
                     | SubtaskId::PickUp
+                    | SubtaskId::Move
                     | SubtaskId::PeelNeck
                     | SubtaskId::PeelRight
                     | SubtaskId::Reposition

@@ -128,6 +128,8 @@ pub struct Scene {
     pub distractors: Vec<RigidBodyHandle>,
     /// MoveBowl's bowl.
     pub bowl: Option<Bowl>,
+    /// MoveBowl's tray (Move puts the bowl on it).
+    pub tray: Option<Tray>,
     /// Peel strips on the banana (empty unless a peeling subtask added them).
     pub strips: Vec<PeelStrip>,
     /// The table top's collider (set by [`crate::World::new`]).
@@ -155,6 +157,55 @@ pub struct Bowl {
     pub radius_m: f32,
     /// Wall height, metres.
     pub height_m: f32,
+}
+
+/// A tray: a flat board lying on the table (fixed: the bowl is far lighter).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tray {
+    /// Its collider (on the ground body).
+    pub collider: ColliderHandle,
+    /// Centre of its top face, world frame.
+    pub top_centre_m: Vector,
+    /// Half extents of the board (x, y, thickness / 2), metres.
+    pub half_extents_m: [f32; 3],
+    /// Yaw on the table, radians.
+    pub yaw_rad: f32,
+}
+
+impl Tray {
+    /// Whether the world point `p` lies over the tray's top face, at least `margin_m` inside its
+    /// edges.
+    pub fn covers(&self, p: Vector, margin_m: f32) -> bool {
+        let d = Rotation::from_rotation_z(-self.yaw_rad) * (p - self.top_centre_m);
+        d.x.abs() <= self.half_extents_m[0] - margin_m && d.y.abs() <= self.half_extents_m[1] - margin_m
+    }
+}
+
+/// Adds a tray (fixed board, `half_extents_m`) lying on the table at `xy_m`, turned by `yaw_rad`.
+pub fn add_tray(
+    physics: &mut PhysicsWorld,
+    xy_m: [f32; 2],
+    yaw_rad: f32,
+    half_extents_m: [f32; 3],
+    rgb: [u8; 3],
+) -> Tray {
+    let ground = physics.insert_body(RigidBodyBuilder::fixed());
+    let [hx, hy, hz] = half_extents_m;
+    let collider = physics.insert_collider(
+        ColliderBuilder::cuboid(hx, hy, hz)
+            .translation(Vector::new(xy_m[0], xy_m[1], hz))
+            .rotation(Vector::new(0.0, 0.0, yaw_rad))
+            .friction(0.8)
+            .collision_groups(object_groups())
+            .user_data(Material::plain(rgb).to_user_data()),
+        Some(ground),
+    );
+    Tray {
+        collider,
+        top_centre_m: Vector::new(xy_m[0], xy_m[1], 2.0 * hz),
+        half_extents_m,
+        yaw_rad,
+    }
 }
 
 /// Adds a bowl standing on the table at `xy_m`.

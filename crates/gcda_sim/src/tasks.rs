@@ -23,7 +23,9 @@
 //!
 //! Simulated: PickCoin (coin or memory card), GraspBanana, PickUp, GraspNeck, PeelNeck,
 //! SupportRight, SupportLeft, ReachRight, PeelRight, Reposition, ReachLeft, PeelLeft (Push* as
-//! [`neck_tasks::push_step`]). MoveBowl's Move returns [`SimError::UnsupportedSubtask`].
+//! [`neck_tasks::push_step`]), Move (in [`bowl_tasks`], with the tray). Every subtask of
+//! Table I, PickCoin and MoveBowl has a setup; other (task, subtask) pairs return
+//! [`SimError::UnsupportedSubtask`].
 
 use crate::error::SimError;
 use crate::objects::{self, Banana, BananaShape, ThinKind};
@@ -36,6 +38,7 @@ use rapier3d::prelude::*;
 use serde::Serialize;
 
 pub mod banana_tasks;
+pub mod bowl_tasks;
 pub mod neck_tasks;
 pub mod peel_tasks;
 
@@ -904,6 +907,7 @@ pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> R
         (TaskId::Banana, SubtaskId::PeelNeck) => neck_tasks::setup_peel_neck(seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportRight) => setup_support(ArmSide::Right, seed, cfg),
         (TaskId::MoveBowl, SubtaskId::SupportLeft) => setup_support(ArmSide::Left, seed, cfg),
+        (TaskId::MoveBowl, SubtaskId::Move) => bowl_tasks::setup_move(seed, cfg),
         (TaskId::Banana, SubtaskId::ReachRight) => peel_tasks::setup_reach(StripId::Right, seed, cfg),
         (TaskId::Banana, SubtaskId::PeelRight) => peel_tasks::setup_peel(StripId::Right, seed, cfg),
         (TaskId::Banana, SubtaskId::Reposition) => peel_tasks::setup_reposition(seed, cfg),
@@ -970,6 +974,7 @@ pub fn score(subtask: SubtaskId, world: &World) -> f32 {
         }
         SubtaskId::GraspBanana => banana_tasks::score_grasp_banana(world),
         SubtaskId::PickUp => banana_tasks::score_pick_up(world),
+        SubtaskId::Move => bowl_tasks::score_move(world),
         SubtaskId::PeelNeck => neck_tasks::score_peel_neck(world),
         SubtaskId::ReachRight => peel_tasks::score_reach(world, StripId::Right),
         SubtaskId::PeelRight => peel_tasks::score_peel(world, StripId::Right),

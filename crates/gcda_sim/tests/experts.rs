@@ -201,7 +201,7 @@ fn sink_errors_stop_the_collection() {
         "{err}"
     );
     assert!(err.to_string().contains("disk full"), "{err}");
-    let unsupported = run_episode(TaskId::MoveBowl, SubtaskId::Move, 1, &no_images()).unwrap_err();
+    let unsupported = run_episode(TaskId::PickCoin, SubtaskId::GraspNeck, 1, &no_images()).unwrap_err();
     assert!(
         matches!(unsupported, gcda_sim::SimError::UnsupportedSubtask { .. }),
         "{unsupported}"
