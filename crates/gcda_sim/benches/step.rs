@@ -1,6 +1,7 @@
 //! One control step at the `sim` preset: physics to the next 5 Hz tick plus the global and the
-//! foveated stereo renders, on one core (a one-thread rayon pool). Also one whole GraspNeck
-//! demonstration with images on the default pool.
+//! foveated stereo renders, on one core (a one-thread rayon pool), and its parts (`control_part_*`:
+//! the physics tick, and the global and foveated renders with and without shadows). Also one whole
+//! GraspNeck demonstration with images on the default pool.
 //!
 //! `cargo bench -p gcda_sim --bench step`
 
@@ -46,6 +47,17 @@ fn control_step(c: &mut Criterion) {
             })
         },
     );
+    // The parts of a control step, to see where its time goes.
+    c.bench_function("control_part_physics_tick_sim", |b| {
+        b.iter(|| {
+            pool.install(|| {
+                k += 1;
+                let mut t = Bimanual::new(ArmTarget::from(home.left), ArmTarget::from(home.right));
+                t.right.pose.position_m[0] += if k.is_multiple_of(2) { 0.02 } else { -0.02 };
+                black_box(setup.world.step_tick(&t).is_ok())
+            })
+        })
+    });
     let p = &setup.world.physics;
     c.bench_function(
         "render_global_stereo_sim_1core (as the runtime resizes it)",
@@ -55,6 +67,19 @@ fn control_step(c: &mut Criterion) {
             })
         },
     );
+    c.bench_function("control_part_render_fovea_stereo_sim_1core", |b| {
+        b.iter(|| pool.install(|| black_box(render_fovea(p, &setup.world.rig, &preset, &gaze, &opts))))
+    });
+    let flat = RenderOptions {
+        shadows: false,
+        ..opts
+    };
+    c.bench_function("control_part_render_global_stereo_sim_1core_no_shadows", |b| {
+        b.iter(|| pool.install(|| black_box(render_global_as_runtime(p, &setup.world.rig, &preset, &flat))))
+    });
+    c.bench_function("control_part_render_fovea_stereo_sim_1core_no_shadows", |b| {
+        b.iter(|| pool.install(|| black_box(render_fovea(p, &setup.world.rig, &preset, &gaze, &flat))))
+    });
 }
 
 fn demonstration(c: &mut Criterion) {
