@@ -18,7 +18,7 @@ use arrow_array::{Array, RecordBatch};
 use gcda_types::{AnnotationProvenance, HardToReachCase, SubtaskId};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{
-    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder, RowSelection, RowSelector,
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
 };
 use parquet::file::metadata::PageIndexPolicy;
 use std::collections::{BTreeMap, HashMap};
@@ -937,38 +937,37 @@ impl FrameReader {
             .filter_map(|n| f.col_idx.get(*n).copied())
             .collect();
         guard(&path, "row group", || {
+            // Rows 0..first + len of the row group as one batch, then the slice: no row
+            // selection, because parquet 60's `skip_records` loops forever on some corrupt page
+            // headers (one flipped byte, found by the corruption proptest). A random-access read
+            // decodes at most one row group (16 rows by default) instead of one row.
+            let want = first + len;
             let mut b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, meta)
                 .with_row_groups(vec![rg])
-                .with_batch_size(len.max(1));
+                .with_batch_size(want.max(1));
             let mask = ProjectionMask::roots(b.parquet_schema(), roots);
             b = b.with_projection(mask);
-            if len < rg_len {
-                let mut sel = Vec::new();
-                if first > 0 {
-                    sel.push(RowSelector::skip(first));
-                }
-                sel.push(RowSelector::select(len));
-                if first + len < rg_len {
-                    sel.push(RowSelector::skip(rg_len - first - len));
-                }
-                b = b.with_row_selection(RowSelection::from(sel));
+            if want > rg_len {
+                return Err(DataError::parquet(
+                    &path,
+                    format!("rows {first}..{want} of row group {rg}, which has {rg_len}"),
+                ));
             }
-            let reader = b.build().map_err(|e| DataError::parquet(&path, e))?;
-            let batches = reader
-                .collect::<std::result::Result<Vec<_>, _>>()
-                .map_err(|e| DataError::parquet(&path, format!("row group {rg}: {e}")))?;
-            if batches.len() != 1 {
+            let mut reader = b.build().map_err(|e| DataError::parquet(&path, e))?;
+            let Some(batch) = reader.next() else {
+                return Err(DataError::parquet(&path, format!("row group {rg} is empty")));
+            };
+            let batch = batch.map_err(|e| DataError::parquet(&path, format!("row group {rg}: {e}")))?;
+            if batch.num_rows() != want {
                 return Err(DataError::parquet(
                     &path,
                     format!(
-                        "row group {rg} decoded into {} batches, expected 1",
-                        batches.len()
+                        "row group {rg} decoded {} rows, expected {want}",
+                        batch.num_rows()
                     ),
                 ));
             }
-            let Some(batch) = batches.into_iter().next() else {
-                return Err(DataError::parquet(&path, format!("row group {rg} is empty")));
-            };
+            let batch = batch.slice(first, len);
             if batch.num_rows() != len {
                 return Err(DataError::parquet(
                     &path,

@@ -431,3 +431,37 @@ fn a_damaged_self_checksum_key_is_an_error() {
     let e = Dataset::open(&root).unwrap_err().to_string();
     assert!(e.contains("gcda.json") && e.contains("self_sha256"), "{e}");
 }
+
+/// Found by the proptest (one case in ~10^5): one byte of a data page header changed
+/// (offset 5995 of the fixture's first data file, 0x03 -> 0xC9) made parquet 60's
+/// `skip_records` loop forever when a random-access read skipped the rows after the one it
+/// wanted; the reader no longer skips rows. Reading must end (in an error or not) and
+/// validation must fail.
+#[test]
+fn a_corrupt_page_header_ends_in_an_error_not_a_hang() {
+    let (t, root) = copy(false);
+    let path = root.join(data0());
+    let mut b = std::fs::read(&path).unwrap();
+    assert_eq!(
+        b[5995], 0x03,
+        "the fixture's bytes changed: find a page-header byte again"
+    );
+    b[5995] = 0xC9;
+    std::fs::write(&path, &b).unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let r = root.clone();
+    std::thread::spawn(move || {
+        if let Ok(ds) = Dataset::open(&r) {
+            let mut reader = ds.reader();
+            for i in (0..ds.len()).rev() {
+                let _ = reader.record(i);
+            }
+        }
+        let _ = tx.send(());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(120))
+        .expect("reading the corrupt dataset did not end within 120 s");
+    let e = validate(&root).unwrap_err().to_string();
+    assert!(e.contains(data0()), "{e}");
+    drop(t);
+}

@@ -14,6 +14,22 @@ pub enum SimError {
         /// Why (out of reach, inside the shoulder cylinder, joint limit, ...).
         reason: String,
     },
+    /// Reaching a target within one tick would turn a joint faster than its speed limit (the
+    /// nearest inverse-kinematics branch jumped, or the target is too far): nothing moves.
+    #[error(
+        "{arm:?} arm: joint {joint} would turn {step_rad:.3} rad in one tick, over its {limit_rad:.3} rad \
+         (the joint speed limit)"
+    )]
+    TooFast {
+        /// Which arm.
+        arm: ArmSide,
+        /// Joint index (0 = base ... 5 = wrist 3).
+        joint: usize,
+        /// The step the target asks for, radians.
+        step_rad: f64,
+        /// The most the joint turns in one tick, radians.
+        limit_rad: f64,
+    },
     /// A joint angle is outside its limits.
     #[error("joint {joint} at {position_rad} rad is outside [{min_rad}, {max_rad}]")]
     JointOutOfLimit {

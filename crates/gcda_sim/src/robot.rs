@@ -35,6 +35,11 @@ fn to_robot_error(e: SimError) -> RobotError {
             arm: arm.name(),
             reason,
         },
+        // Refused like an unreachable pose: nothing moved, the runtime holds and reports.
+        SimError::TooFast { arm, .. } => RobotError::Unreachable {
+            arm: arm.name(),
+            reason: e.to_string(),
+        },
         other => RobotError::Fault(other.to_string()),
     }
 }

@@ -83,7 +83,10 @@ pub struct TaskConfig {
     /// banana (shape, pose, Reposition's roll, strips, tear thresholds, cloth,
     /// distractors) from this seed instead of the episode seed, so that several episodes share
     /// one banana (the paper repeats non-destructive subtasks 10-20 times per banana); the hand
-    /// start, the expert and the actuation still follow the episode seed.
+    /// start, the expert and the actuation still follow the episode seed. GraspBanana, PickUp
+    /// and GraspNeck: the banana's shape (length, curvature, thickness, colour, spots, neck)
+    /// comes from this seed ([`shared_banana_shape`]); where it lies, the cloth and the
+    /// distractors still vary per episode, as when a person puts the same banana down again.
     pub banana_seed: Option<u64>,
 }
 
@@ -122,6 +125,105 @@ pub trait Expert: Send {
     fn step(&mut self, world: &World) -> ExpertCommand;
 }
 
+/// Largest joint step the teleoperation interface passes to the robot in one tick, radians:
+/// 80 % of the UR5's 0.63 rad (180 deg/s at 5 Hz), leaving room for the actuation noise the
+/// world adds to the pose before its inverse kinematics.
+pub const TELEOP_MAX_JOINT_STEP_RAD: f64 = 0.5;
+
+/// The interface keeps the elbow bent at least this much, radians (8.6 deg): a stretched arm is
+/// the elbow singularity, where the actuation error flips the inverse kinematics between elbow
+/// up and down (here the wrist centre is 2.3 mm inside the arm's reach, against at most ~1 mm of
+/// actuation error on a last-inch step; 0.3 rad kept GraspNeck's right hand 1-2 cm short of some
+/// necks, 0.79 over 24 episodes).
+pub const TELEOP_MIN_ELBOW_BEND_RAD: f64 = 0.15;
+
+/// The teleoperation interface between a demonstrator and the robot, as on a real bench: each
+/// commanded pose whose joint path would turn a joint more than [`TELEOP_MAX_JOINT_STEP_RAD`] in
+/// one tick is shortened along the straight line from the hand's pose (position lerp, rotation
+/// slerp) to the furthest point within it, so the robot lags the operator's hand instead of
+/// refusing the command ([`crate::error::SimError::TooFast`]). Fast wrist turns are slowed, the
+/// arm stops short of stretching out straight ([`TELEOP_MIN_ELBOW_BEND_RAD`]), and a target
+/// whose nearest inverse-kinematics branch jumps (no short step gets closer) is held.
+/// [`setup`] wraps every expert in it.
+struct SpeedLimited(Box<dyn Expert>);
+
+impl Expert for SpeedLimited {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let mut cmd = self.0.step(world);
+        limit_command(world, &mut cmd.targets);
+        cmd
+    }
+}
+
+/// Whether the interface passes `pose` to arm `side` as it is: reachable, no joint turning more
+/// than [`TELEOP_MAX_JOINT_STEP_RAD`], and the elbow bent at least [`TELEOP_MIN_ELBOW_BEND_RAD`]
+/// (or no straighter than now).
+fn passes(world: &World, side: ArmSide, pose: &ArmPose) -> bool {
+    let now = world.joints(side);
+    let Ok(q) = world.solve(side, pose) else {
+        return false;
+    };
+    let step = (0..q.len()).map(|i| (q[i] - now[i]).abs()).fold(0.0, f64::max);
+    step <= TELEOP_MAX_JOINT_STEP_RAD && q[2].abs() >= TELEOP_MIN_ELBOW_BEND_RAD.min(now[2].abs())
+}
+
+/// `target`, or the furthest pose towards it that [`passes`] (see [`SpeedLimited`]).
+/// Unreachable targets pass unchanged: the world reports them.
+fn within_joint_speed(world: &World, side: ArmSide, target: ArmPose) -> ArmPose {
+    if world.solve(side, &target).is_err() || passes(world, side, &target) {
+        return target;
+    }
+    let (from, to) = (pose_to_iso(&world.tool_pose(side)), pose_to_iso(&target));
+    let at = |f: f32| {
+        pose_of(
+            from.translation.lerp(to.translation, f),
+            from.rotation.slerp(to.rotation, f),
+        )
+    };
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    for _ in 0..10 {
+        let mid = 0.5 * (lo + hi);
+        if passes(world, side, &at(mid)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    if lo == 0.0 { world.tool_pose(side) } else { at(lo) }
+}
+
+/// Applies the teleoperation interface ([`SpeedLimited`]) to a command; true when it shortened
+/// either arm's target.
+pub(crate) fn limit_command(world: &World, targets: &mut Bimanual<ArmTarget>) -> bool {
+    let mut shortened = false;
+    for side in ArmSide::BOTH {
+        let t = targets.get_mut(side);
+        let p = within_joint_speed(world, side, t.pose);
+        shortened |= p != t.pose;
+        t.pose = p;
+    }
+    shortened
+}
+
+/// Moves the world to `targets` through the teleoperation interface, one tick at a time until
+/// a tick's targets pass unshortened (at most `max_ticks`): the unrecorded moves that build a
+/// subtask's start state.
+pub(crate) fn step_limited(
+    world: &mut World,
+    targets: &Bimanual<ArmTarget>,
+    max_ticks: usize,
+) -> Result<(), SimError> {
+    for _ in 0..max_ticks.max(1) {
+        let mut t = *targets;
+        let shortened = limit_command(world, &mut t);
+        world.step_tick(&t)?;
+        if !shortened {
+            break;
+        }
+    }
+    Ok(())
+}
+
 /// A subtask ready to run: the world in its start state and the expert.
 pub struct TaskSetup {
     /// The world.
@@ -148,6 +250,15 @@ impl TaskSetup {
             Some(k) => self.world.fingertip_m(self.effective_arm, k),
             None => self.world.tool_iso(self.effective_arm).translation,
         }
+    }
+}
+
+/// The banana's shape: from [`TaskConfig::banana_seed`] when set (one banana for many episodes),
+/// else the next draw of the episode's stream `rng`.
+pub(crate) fn shared_banana_shape(cfg: &TaskConfig, rng: &mut ChaCha8Rng) -> BananaShape {
+    match cfg.banana_seed {
+        Some(b) => BananaShape::random(&mut ChaCha8Rng::seed_from_u64(b ^ 0x5a4e_ba7a)),
+        None => BananaShape::random(rng),
     }
 }
 
@@ -272,6 +383,9 @@ enum Phase {
     Done,
 }
 
+/// The mean turn of the hand per tick in an approach, radians (see [`random_approach`]).
+const MEAN_TURN_RAD_PER_TICK: f32 = 0.2;
+
 fn random_approach(
     rng: &mut ChaCha8Rng,
     start: Pose,
@@ -280,7 +394,13 @@ fn random_approach(
     gripper_to: f32,
 ) -> Approach {
     let dist = (goal.translation - start.translation).length();
-    let ticks = ((dist / rng.random_range(0.04..0.07)).round() as usize).clamp(5, 14);
+    // A person turns the hand at most ~0.2 rad per tick on average (~60 deg/s; the minimum-jerk
+    // peak is ~2x that, well inside the UR5's 0.63 rad per tick): a long turn takes more ticks.
+    let turn = start.rotation.angle_between(goal.rotation);
+    let turn_ticks = (turn / MEAN_TURN_RAD_PER_TICK).ceil() as usize;
+    let ticks = ((dist / rng.random_range(0.04..0.07)).round() as usize)
+        .clamp(5, 14)
+        .max(turn_ticks);
     let dir = (goal.translation - start.translation).normalize_or(Vector::X);
     let side = dir.cross(Vector::Z).normalize_or(Vector::Y);
     let via = side * rng.random_range(-0.04..0.04) + Vector::Z * rng.random_range(0.0..0.04);
@@ -491,11 +611,15 @@ pub(crate) struct HeldBananaHand {
 }
 
 impl HeldBananaHand {
-    /// GraspNeck: the banana as PickUp leaves it, spread over the work area.
+    /// GraspNeck: the banana as PickUp leaves it, spread over the work area. Session 7 moved the
+    /// box 2 cm right and nearer the arms (was x -0.10..-0.04, y 0.02..0.10): from its far
+    /// corner the right arm reached the neck only stretched out straight, at the elbow
+    /// singularity, which the teleoperation interface ([`TELEOP_MIN_ELBOW_BEND_RAD`]) now stops
+    /// short of (GraspNeck 0.875 over 24 with the old box).
     pub const GRASP_NECK: HeldBananaHand = HeldBananaHand {
         yaw_rad: 0.25,
-        x_m: [-0.10, -0.04],
-        y_m: [0.02, 0.10],
+        x_m: [-0.08, -0.02],
+        y_m: [0.0, 0.08],
         z_m: [0.10, 0.14],
     };
 
@@ -621,7 +745,7 @@ impl Expert for GraspNeckExpert {
 fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let table = objects::random_table_in(cfg.backdrop, &mut rng);
-    let shape = BananaShape::random(&mut rng);
+    let shape = shared_banana_shape(cfg, &mut rng);
     // Left hand holds the banana (the state after PickUp), tool pointing to the right.
     let left0 = HeldBananaHand::GRASP_NECK.draw(&mut rng);
     let left_pos = Vector::from_array(left0.pose.position_m);
@@ -738,8 +862,10 @@ impl SupportExpert {
             ArmSide::Right => Vector::X,
             ArmSide::Left => -Vector::X,
         };
-        // Closed pads form a 10 mm paddle centred on the TCP: its face is 5 mm from the TCP.
-        Vector::new(c.x, c.y, 0.0) + out * (r + 0.005) + Vector::Z * (height_frac * h)
+        // Closed pads form a paddle centred on the TCP whose face towards the wall is the
+        // fingers' width (half extent y) from the TCP, as in MoveBowl's Move.
+        let face = world.config.gripper.get(side).finger_half_extents_m[1];
+        Vector::new(c.x, c.y, 0.0) + out * (r + face) + Vector::Z * (height_frac * h)
     }
 }
 
@@ -836,7 +962,8 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
     );
     if side == ArmSide::Left {
         // SupportLeft starts with the right hand already supporting.
-        let right_goal = [xy[0] + radius + 0.005, xy[1], height_frac * height];
+        let face = cfg.world.gripper.right.finger_half_extents_m[1];
+        let right_goal = [xy[0] + radius + face, xy[1], height_frac * height];
         init.right = ArmState {
             pose: tool_down(right_goal, paddle_yaw),
             gripper: 1.0,
@@ -899,6 +1026,17 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
 
 /// Builds the start state and the expert of a subtask.
 pub fn setup(task: TaskId, subtask: SubtaskId, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let mut setup = setup_unlimited(task, subtask, seed, cfg)?;
+    setup.expert = Box::new(SpeedLimited(setup.expert));
+    Ok(setup)
+}
+
+fn setup_unlimited(
+    task: TaskId,
+    subtask: SubtaskId,
+    seed: u64,
+    cfg: &TaskConfig,
+) -> Result<TaskSetup, SimError> {
     match (task, subtask) {
         (TaskId::PickCoin, SubtaskId::PickCoin) => setup_pick_coin(seed, cfg),
         (TaskId::Banana, SubtaskId::GraspBanana) => banana_tasks::setup_grasp_banana(seed, cfg),

@@ -36,14 +36,18 @@ pub struct JointLimits {
     pub min_rad: Joints,
     /// Upper limits per joint.
     pub max_rad: Joints,
+    /// Largest speed per joint, radians per second.
+    pub max_speed_rad_s: Joints,
 }
 
 impl JointLimits {
     /// The UR5's limits: +-2 pi on every joint, except the elbow at +-pi (as `ur_description`'s
-    /// "limited" model, which keeps the forearm out of the upper arm).
+    /// "limited" model, which keeps the forearm out of the upper arm); 180 deg/s on every joint
+    /// (Universal Robots' UR5 datasheet), 0.63 rad per 5 Hz tick.
     pub const UR5: JointLimits = JointLimits {
         min_rad: [-TAU, -TAU, -PI, -TAU, -TAU, -TAU],
         max_rad: [TAU, TAU, PI, TAU, TAU, TAU],
+        max_speed_rad_s: [PI; NUM_JOINTS],
     };
 
     /// Checks every joint; the first one out of its range is an error.

@@ -790,7 +790,8 @@ impl World {
 
     /// Executes one control tick: both arms move to their targets (perturbed by the actuation
     /// model) along their IK joint paths while the physics runs to the next 5 Hz tick. An
-    /// unreachable target is an error and nothing moves.
+    /// unreachable target, or one whose joint path turns a joint faster than the UR5's 180 deg/s
+    /// ([`SimError::TooFast`]), is an error and nothing moves.
     pub fn step_tick(&mut self, targets: &Bimanual<ArmTarget>) -> Result<(), SimError> {
         let act = self.config.actuation;
         let mut goals = Bimanual::new([0.0; 6], [0.0; 6]);
@@ -818,12 +819,18 @@ impl World {
             {
                 return Err(SimError::NonFinite { what: "arm target" });
             }
-            *goals.get_mut(side) = match self.solve(side, &pose) {
+            let goal = self
+                .solve(side, &pose)
+                .and_then(|q| self.check_joint_speed(side, &q).map(|()| q));
+            *goals.get_mut(side) = match goal {
                 Ok(q) => q,
                 // Holding still (the target is where the arm is) is always possible: when only the
-                // actuation error pushed a held pose out of reach (an arm stretched to the edge of
-                // its workspace), the arm keeps its joints instead of faulting.
-                Err(SimError::Unreachable { .. }) if is_hold(&t.pose, &self.tool_pose(side)) => {
+                // actuation error pushed a held pose out of reach, or across the elbow's branch
+                // (an arm stretched to the edge of its workspace), the arm keeps its joints
+                // instead of faulting.
+                Err(SimError::Unreachable { .. } | SimError::TooFast { .. })
+                    if is_hold(&t.pose, &self.tool_pose(side)) =>
+                {
                     nd = drift;
                     self.arms.get(side).joints
                 }
@@ -876,6 +883,27 @@ impl World {
             torque_nm: [f[3], f[4], f[5]],
         };
         self.tick += 1;
+        Ok(())
+    }
+
+    /// Refuses a joint step faster than the UR5 turns in one tick: an inverse-kinematics branch
+    /// flip (a wrist or shoulder swinging by ~pi between two ticks) is not a motion the robot can
+    /// make, and a real controller rejects it too.
+    fn check_joint_speed(&self, side: ArmSide, goal: &Joints) -> Result<(), SimError> {
+        let now = self.arms.get(side).joints;
+        let limits = &self.ur5.limits;
+        for joint in 0..goal.len() {
+            let step_rad = (goal[joint] - now[joint]).abs();
+            let limit_rad = limits.max_speed_rad_s[joint] / CONTROL_HZ as f64;
+            if step_rad > limit_rad {
+                return Err(SimError::TooFast {
+                    arm: side,
+                    joint,
+                    step_rad,
+                    limit_rad,
+                });
+            }
+        }
         Ok(())
     }
 

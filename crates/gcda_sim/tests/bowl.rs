@@ -153,3 +153,43 @@ fn move_path_never_flips_the_arms() {
         }
     }
 }
+
+/// SupportRight/SupportLeft end with the paddle's face on the bowl's outer wall: pressed in by
+/// at most a few millimetres (the 1 mm press plus contact softness), not the fingers' width.
+#[test]
+fn support_paddles_rest_on_the_wall_not_inside_it() {
+    let cfg = no_images();
+    for (sub, side) in [
+        (SubtaskId::SupportRight, ArmSide::Right),
+        (SubtaskId::SupportLeft, ArmSide::Left),
+    ] {
+        let mut failed = 0;
+        for i in 0..4 {
+            let mut st = tasks::setup(TaskId::MoveBowl, sub, episode_seed(5150, i), &cfg.task).unwrap();
+            for _ in 0..cfg.task.max_ticks {
+                let cmd = st.expert.step(&st.world);
+                if cmd.done {
+                    break;
+                }
+                st.world.step_tick(&cmd.targets).unwrap();
+            }
+            let w = &st.world;
+            let b = w.scene.bowl.as_ref().unwrap();
+            let c = w.physics.bodies.get(b.body).unwrap().translation();
+            let tcp = w.tool_iso(side).translation;
+            let face = w.config.gripper.get(side).finger_half_extents_m[1];
+            let gap = (tcp - c).with_z(0.0).length() - face - b.radius_m;
+            if score(sub, w) < 1.0 {
+                // Not this test's subject (the 50-episode figure is the expert's success).
+                failed += 1;
+                continue;
+            }
+            assert!(
+                (-0.004..0.002).contains(&gap),
+                "{sub} episode {i}: paddle face {:.1} mm from the wall (negative: inside)",
+                gap * 1e3
+            );
+        }
+        assert!(failed <= 1, "{sub}: {failed} of 4 episodes failed");
+    }
+}

@@ -280,3 +280,31 @@ fn opening_the_grip_mid_lift_drops_the_banana() {
         describe(SubtaskId::PickUp, &st)
     );
 }
+
+/// `banana_seed` repeats the subtask on one banana: the shape is shared, where it lies is not.
+#[test]
+fn banana_seed_shares_the_banana_between_episodes() {
+    let mut cfg = no_images();
+    let shape = |subtask, seed, cfg: &CollectConfig| {
+        let st = setup(subtask, seed, cfg);
+        let b = st.world.scene.banana.as_ref().unwrap();
+        let pose = st.world.physics.bodies.get(b.body).unwrap().translation();
+        (b.shape, pose)
+    };
+    for subtask in [SubtaskId::GraspBanana, SubtaskId::PickUp, SubtaskId::GraspNeck] {
+        cfg.task.banana_seed = None;
+        assert_ne!(
+            shape(subtask, 1, &cfg).0,
+            shape(subtask, 2, &cfg).0,
+            "{subtask:?}"
+        );
+        cfg.task.banana_seed = Some(77);
+        let (a, pa) = shape(subtask, 1, &cfg);
+        let (b, pb) = shape(subtask, 2, &cfg);
+        assert_eq!(a, b, "{subtask:?}");
+        assert!(
+            (pa - pb).length() > 1e-3,
+            "{subtask:?}: the banana lies in the same place"
+        );
+    }
+}

@@ -41,6 +41,41 @@ fn sim_robot_observes_and_moves() {
     robot.command(&Command::Hold).unwrap();
 }
 
+/// A target that turns the wrist by 1.5 rad in one tick (the UR5 turns 0.63 rad per 5 Hz tick)
+/// is refused: nothing moves, the robot reports it like an unreachable pose, and the same turn
+/// over four ticks is carried out.
+#[test]
+fn a_joint_step_faster_than_the_ur5_is_refused() {
+    let cfg = CollectConfig::new(VisionPreset::SIM);
+    let setup = tasks::setup(TaskId::PickCoin, SubtaskId::PickCoin, 3, &cfg.task).unwrap();
+    let mut robot = SimRobot::new(setup.world);
+    let s0 = robot.observe().unwrap().state;
+    let q0 = robot.world.joints(ArmSide::Right);
+    let turned = |turn: f32| {
+        let mut s = s0;
+        s.right.pose.euler_rad[2] += turn;
+        s
+    };
+    let err = robot.command(&Command::PoseTarget(turned(1.5))).unwrap_err();
+    assert!(
+        matches!(&err, RobotError::Unreachable { arm: "right", reason } if reason.contains("joint speed")),
+        "{err}"
+    );
+    assert_eq!(
+        robot.world.joints(ArmSide::Right),
+        q0,
+        "the refused tick moved the arm"
+    );
+    for k in 1..=4 {
+        robot
+            .command(&Command::PoseTarget(turned(1.5 * k as f32 / 4.0)))
+            .unwrap();
+    }
+    let yaw = robot.observe().unwrap().state.right.pose.euler_rad[2];
+    let d = (yaw - s0.right.pose.euler_rad[2] - 1.5).rem_euclid(std::f32::consts::TAU);
+    assert!(d.min(std::f32::consts::TAU - d) < 0.02, "turned to {yaw}");
+}
+
 #[test]
 fn wrist_senses_pressing_on_the_table() {
     let cfg = CollectConfig::new(VisionPreset::SIM);

@@ -141,9 +141,10 @@ pub enum SimCommand {
         /// episodes are appended.
         #[arg(long, value_enum, default_value_t = CaseArg::Normal)]
         case: CaseArg,
-        /// ReachRight/PeelRight: draw the banana from this seed for every episode, so the episodes
+        /// Banana subtasks: draw the banana from this seed for every episode, so the episodes
         /// repeat the subtask on one banana (the paper repeats non-destructive subtasks 10-20 times
-        /// per banana); the hand start and the actuation still vary per episode.
+        /// per banana); the hand start and the actuation still vary per episode (GraspBanana,
+        /// PickUp, GraspNeck: only the banana's shape is shared, it lies differently each time).
         #[arg(long)]
         banana_seed: Option<u64>,
         /// Distractor objects per scene: `N` or `MIN-MAX` (at most 7, the paper's robustness

@@ -2,14 +2,15 @@
 //! into the pose the later subtasks hold it in (Table I's subtasks 1 and 2, global actions only).
 //!
 //! # The banana on the table
-//! A random banana ([`BananaShape::random`]) lies on its side (the stable rest of a curved body:
+//! A random banana ([`crate::objects::BananaShape::random`]) lies on its side (the stable rest of a curved body:
 //! on its back it rolls over), its bend to either side, the chord from the bottom to the neck
 //! along `+x` turned by up to 0.5 rad, the neck towards the right arm, its middle 6-16 cm left of
 //! the table's centre line and -2..10 cm deep. It is a free body here (the object collision
 //! group: the table, the objects, the right arm and both hands' fingers touch it; the left arm's
 //! links and palm do not, see `free_banana`), it settles for two unrecorded ticks, and it is
 //! crushed when a finger of either hand presses it above 25-35 N for 10 ms. 0-3 distractors, a
-//! random cloth. Dynamic-dynamic contacts are stiffened as in the peeling worlds
+//! random cloth; [`super::TaskConfig::banana_seed`] keeps one banana's shape for many episodes
+//! (the paper repeats these subtasks 10-20 times per banana). Dynamic-dynamic contacts are stiffened as in the peeling worlds
 //! ([`super::GRIP_CONTACT_HZ`]: at rapier's default a 10 N grip sinks the pads 13 mm into the
 //! banana).
 //!
@@ -41,7 +42,7 @@ use super::{
     Approach, ExpertCommand, HeldBananaHand, Phase, TaskConfig, TaskSetup, hold, pose_of, random_approach,
 };
 use crate::error::SimError;
-use crate::objects::{self, Banana, BananaShape};
+use crate::objects::{self, Banana};
 use crate::world::{ArmTarget, World, WorldConfig, groups, pose_to_iso};
 use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
 use rand::{Rng, SeedableRng};
@@ -64,7 +65,7 @@ const WHOLE_BANANA_CRUSH_N: [f32; 2] = [25.0, 35.0];
 
 /// Where PickUp brings the left hand: GraspNeck's held pose (tool pointing right, fingers
 /// closing along `y`) over a box a little further left and higher than GraspNeck's start range
-/// ([`HeldBananaHand::GRASP_NECK`]: x -0.10..-0.04, z 0.10..0.14). Nearer the right, the arm's
+/// ([`HeldBananaHand::GRASP_NECK`]: x -0.08..-0.02, z 0.10..0.14). Nearer the right, the arm's
 /// path from the table grasp ends close to the UR5's wrist singularity and the nearest IK branch
 /// flips the shoulder and wrist within one tick, flinging the banana (measured: 2 of 6 episodes).
 const PICK_UP_END: HeldBananaHand = HeldBananaHand {
@@ -116,7 +117,7 @@ fn table_scene(
     left0: impl FnOnce(&mut ChaCha8Rng) -> ArmState,
 ) -> Result<(World, TableBanana, ArmState, ArmState), SimError> {
     let table = objects::random_table_in(cfg.backdrop, rng);
-    let shape = BananaShape::random(rng);
+    let shape = super::shared_banana_shape(cfg, rng);
     let left0 = left0(rng);
     let right0 = ArmState {
         pose: super::tool_down([0.32, -0.05, 0.30], 0.0),
@@ -417,7 +418,7 @@ pub(super) fn setup_pick_up(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, Si
             pose: pose_of(pose.translation, pose.rotation),
             gripper,
         };
-        world.step_tick(&Bimanual::new(t, right))?;
+        super::step_limited(&mut world, &Bimanual::new(t, right), 10)?;
     }
     world.scene.table_press_n = Bimanual::default();
     let start = world.tool_iso(ArmSide::Left);

@@ -663,10 +663,11 @@ pub(super) fn setup_peel(id: StripId, seed: u64, cfg: &TaskConfig) -> Result<Tas
     let reach_cfg = TaskConfig { case: None, ..*cfg };
     let (mut world, mut reach, _) = reach_setup(id, seed, &reach_cfg)?;
     for _ in 0..cfg.max_ticks {
-        let cmd = super::Expert::step(&mut reach, &world);
+        let mut cmd = super::Expert::step(&mut reach, &world);
         if cmd.done {
             break;
         }
+        super::limit_command(&world, &mut cmd.targets);
         world.step_tick(&cmd.targets)?;
     }
     let stream = if id == StripId::Left {
