@@ -142,9 +142,9 @@ pub const TELEOP_MIN_ELBOW_BEND_RAD: f64 = 0.15;
 /// one tick is shortened along the straight line from the hand's pose (position lerp, rotation
 /// slerp) to the furthest point within it, so the robot lags the operator's hand instead of
 /// refusing the command ([`crate::error::SimError::TooFast`]). Fast wrist turns are slowed, the
-/// arm stops short of stretching out straight ([`TELEOP_MIN_ELBOW_BEND_RAD`]), and a target
-/// whose nearest inverse-kinematics branch jumps (no short step gets closer) is held.
-/// [`setup`] wraps every expert in it.
+/// arm stops short of stretching out straight ([`TELEOP_MIN_ELBOW_BEND_RAD`]) and at the edge
+/// of its reach, and a target whose nearest inverse-kinematics branch jumps (no short step gets
+/// closer) is held. [`setup`] wraps every expert in it.
 struct SpeedLimited(Box<dyn Expert>);
 
 impl Expert for SpeedLimited {
@@ -157,20 +157,38 @@ impl Expert for SpeedLimited {
 
 /// Whether the interface passes `pose` to arm `side` as it is: reachable, no joint turning more
 /// than [`TELEOP_MAX_JOINT_STEP_RAD`], and the elbow bent at least [`TELEOP_MIN_ELBOW_BEND_RAD`]
-/// (or no straighter than now).
+/// (or no straighter than now), at the pose and 1.5 mm from it along each axis.
 fn passes(world: &World, side: ArmSide, pose: &ArmPose) -> bool {
     let now = world.joints(side);
-    let Ok(q) = world.solve(side, pose) else {
-        return false;
+    let ok = |p: &ArmPose| {
+        world.solve(side, p).is_ok_and(|q| {
+            let step = (0..q.len()).map(|i| (q[i] - now[i]).abs()).fold(0.0, f64::max);
+            step <= TELEOP_MAX_JOINT_STEP_RAD && q[2].abs() >= TELEOP_MIN_ELBOW_BEND_RAD.min(now[2].abs())
+        })
     };
-    let step = (0..q.len()).map(|i| (q[i] - now[i]).abs()).fold(0.0, f64::max);
-    step <= TELEOP_MAX_JOINT_STEP_RAD && q[2].abs() >= TELEOP_MIN_ELBOW_BEND_RAD.min(now[2].abs())
+    // The pose and its neighbours within the actuation error: near a singularity the nominal
+    // pose can pass while a millimetre off it the nearest branch jumps.
+    ok(pose)
+        && (0..6).all(|k| {
+            let mut p = *pose;
+            p.position_m[k / 2] += if k % 2 == 0 {
+                TELEOP_ROBUST_M
+            } else {
+                -TELEOP_ROBUST_M
+            };
+            ok(&p)
+        })
 }
 
-/// `target`, or the furthest pose towards it that [`passes`] (see [`SpeedLimited`]).
-/// Unreachable targets pass unchanged: the world reports them.
+/// How far around a commanded position [`passes`] checks, metres: about three standard
+/// deviations of the world's per-tick actuation error on a last-inch step.
+const TELEOP_ROBUST_M: f32 = 0.0015;
+
+/// `target`, or the furthest pose towards it that [`passes`] (see [`SpeedLimited`]); an
+/// unreachable target is shortened too (the interface stops the hand at the workspace's edge;
+/// the world itself reports unreachable targets from any other caller).
 fn within_joint_speed(world: &World, side: ArmSide, target: ArmPose) -> ArmPose {
-    if world.solve(side, &target).is_err() || passes(world, side, &target) {
+    if passes(world, side, &target) {
         return target;
     }
     let (from, to) = (pose_to_iso(&world.tool_pose(side)), pose_to_iso(&target));
