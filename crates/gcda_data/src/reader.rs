@@ -942,17 +942,17 @@ impl FrameReader {
             // headers (one flipped byte, found by the corruption proptest). A random-access read
             // decodes at most one row group (16 rows by default) instead of one row.
             let want = first + len;
-            let mut b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, meta)
-                .with_row_groups(vec![rg])
-                .with_batch_size(want.max(1));
-            let mask = ProjectionMask::roots(b.parquet_schema(), roots);
-            b = b.with_projection(mask);
             if want > rg_len {
                 return Err(DataError::parquet(
                     &path,
                     format!("rows {first}..{want} of row group {rg}, which has {rg_len}"),
                 ));
             }
+            let mut b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, meta)
+                .with_row_groups(vec![rg])
+                .with_batch_size(want.max(1));
+            let mask = ProjectionMask::roots(b.parquet_schema(), roots);
+            b = b.with_projection(mask);
             let mut reader = b.build().map_err(|e| DataError::parquet(&path, e))?;
             let Some(batch) = reader.next() else {
                 return Err(DataError::parquet(&path, format!("row group {rg} is empty")));
@@ -967,14 +967,8 @@ impl FrameReader {
                     ),
                 ));
             }
-            let batch = batch.slice(first, len);
-            if batch.num_rows() != len {
-                return Err(DataError::parquet(
-                    &path,
-                    format!("row group {rg} decoded {} rows, expected {len}", batch.num_rows()),
-                ));
-            }
-            Ok(batch)
+            // `want` rows were decoded, so the slice has exactly `len`.
+            Ok(batch.slice(first, len))
         })
     }
 }

@@ -207,6 +207,7 @@ fn within_joint_speed(world: &World, side: ArmSide, target: ArmPose) -> ArmPose 
             hi = mid;
         }
     }
+    // No step passes: the hand's own pose, exactly, so the world treats the tick as a hold.
     if lo == 0.0 { world.tool_pose(side) } else { at(lo) }
 }
 

@@ -2,17 +2,17 @@
 //! into the pose the later subtasks hold it in (Table I's subtasks 1 and 2, global actions only).
 //!
 //! # The banana on the table
-//! A random banana ([`crate::objects::BananaShape::random`]) lies on its side (the stable rest of a curved body:
-//! on its back it rolls over), its bend to either side, the chord from the bottom to the neck
-//! along `+x` turned by up to 0.5 rad, the neck towards the right arm, its middle 6-16 cm left of
-//! the table's centre line and -2..10 cm deep. It is a free body here (the object collision
-//! group: the table, the objects, the right arm and both hands' fingers touch it; the left arm's
-//! links and palm do not, see `free_banana`), it settles for two unrecorded ticks, and it is
-//! crushed when a finger of either hand presses it above 25-35 N for 10 ms. 0-3 distractors, a
-//! random cloth; [`super::TaskConfig::banana_seed`] keeps one banana's shape for many episodes
-//! (the paper repeats these subtasks 10-20 times per banana). Dynamic-dynamic contacts are stiffened as in the peeling worlds
-//! ([`super::GRIP_CONTACT_HZ`]: at rapier's default a 10 N grip sinks the pads 13 mm into the
-//! banana).
+//! A random banana ([`crate::objects::BananaShape::random`]) lies on its side (the stable rest of
+//! a curved body: on its back it rolls over), its bend to either side, the chord from the bottom
+//! to the neck along `+x` turned by up to 0.5 rad, the neck towards the right arm, its middle
+//! 6-16 cm left of the table's centre line and -2..10 cm deep. It is a free body here (the object
+//! collision group: the table, the objects, the right arm and both hands' fingers touch it; the
+//! left arm's links and palm do not, see `free_banana`), it settles for two unrecorded ticks, and
+//! it is crushed when a finger of either hand presses it above 25-35 N for 10 ms. 0-3
+//! distractors, a random cloth; [`super::TaskConfig::banana_seed`] keeps one banana's shape for
+//! many episodes (the paper repeats these subtasks 10-20 times per banana). Dynamic-dynamic
+//! contacts are stiffened as in the peeling worlds ([`super::GRIP_CONTACT_HZ`]: at rapier's
+//! default a 10 N grip sinks the pads 13 mm into the banana).
 //!
 //! # GraspBanana (start: left hand 20-30 cm above the table, open, right hand parked)
 //! The expert (global): a minimum-jerk approach to 5-8 cm above the grasp point (a quarter of
