@@ -11,7 +11,9 @@ use crate::controller::{ControllerConfig, EndReason, Status, SubtaskController, 
 use crate::error::PolicyError;
 use crate::policy::SubtaskPolicy;
 use crate::safety::{SafetyEvent, SafetyFilter};
-use gcda_types::{Action, ArmSide, Command, NetworkType, Observation, SubtaskId, TaskId};
+use gcda_types::{
+    Action, ArmAction, ArmSide, ArmState, Command, NetworkType, Observation, SubtaskId, TaskId,
+};
 use serde::{Deserialize, Serialize};
 
 /// Gives the runtime the networks of each learned subtask (every subtask has its own; the paper
@@ -21,7 +23,8 @@ pub trait PolicyProvider {
     fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError>;
 }
 
-/// The hand-crafted Push* between GraspNeck and PeelNeck.
+/// The hand-crafted Push* between GraspNeck and PeelNeck: `ticks` steps of `offset_m / ticks`,
+/// each from the executed state, on the arc about the other hand's grip ([`gcda_types::push`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PushConfig {
     /// Which hand pushes (the right hand, which holds the neck).
@@ -31,6 +34,13 @@ pub struct PushConfig {
     pub offset_m: [f32; 3],
     /// Ticks over which the push is spread (default 3: 10 mm per tick at 5 Hz).
     pub ticks: usize,
+    /// `Some(d)`: the hand moves on the arc about the left hand's grip point, `d` metres inside the
+    /// pads along the left tool axis, turning with the banana as it turns in the left grip
+    /// ([`gcda_types::push`]); `None`: a straight shift, the hand's orientation kept. Default
+    /// `Some(0.015)` (paper-silent: the paper's push is "30 mm to the left"; a straight shift
+    /// levers the fingers against the neck as the banana turns, which crushed the pulp in 11 of
+    /// 42 simulated pushes).
+    pub pivot_depth_m: Option<f32>,
 }
 
 impl Default for PushConfig {
@@ -39,6 +49,7 @@ impl Default for PushConfig {
             arm: ArmSide::Right,
             offset_m: [-0.03, 0.0, 0.0],
             ticks: 3,
+            pivot_depth_m: Some(0.015),
         }
     }
 }
@@ -170,8 +181,21 @@ impl TaskController {
             },
             Phase::Push { done } => {
                 let n = self.push.ticks.max(1);
+                let step = self.push.offset_m.map(|v| v / n as f32);
                 let mut a = Action::default();
-                a.get_mut(self.push.arm).delta_position_m = self.push.offset_m.map(|v| v / n as f32);
+                match self.push.pivot_depth_m {
+                    Some(depth) => {
+                        let holder = obs.state.get(self.push.arm.other());
+                        let pivot = gcda_types::push::grip_point(&holder.pose, depth);
+                        let hand = obs.state.get(self.push.arm);
+                        let to = ArmState {
+                            pose: gcda_types::push::push_pose(&hand.pose, pivot, step),
+                            ..*hand
+                        };
+                        *a.get_mut(self.push.arm) = ArmAction::between(hand, &to);
+                    }
+                    None => a.get_mut(self.push.arm).delta_position_m = step,
+                }
                 let (cmd, events) =
                     SafetyFilter::new(self.config.safety).filter(&obs.state, &Command::Delta(a));
                 *done += 1;

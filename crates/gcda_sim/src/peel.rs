@@ -160,6 +160,8 @@ pub struct StripSegment {
 pub struct PeelStrip {
     /// Which strip.
     pub id: StripId,
+    /// Its azimuth around the banana axis ([`StripSpec::azimuth_rad`]), radians.
+    pub azimuth_rad: f32,
     /// Its segments, top first (empty when the strip was peeled before the episode).
     pub segments: Vec<StripSegment>,
     /// Segment half extents: across, thickness, along the banana, metres.
@@ -415,6 +417,7 @@ pub fn add_strip(
     let initially_attached = segments.iter().filter(|s| s.base.is_some()).count();
     PeelStrip {
         id: spec.id,
+        azimuth_rad: spec.azimuth_rad,
         segments,
         half_extents_m: half,
         strength: spec.strength,
@@ -422,6 +425,48 @@ pub fn add_strip(
         banana_body,
         rest_local,
     }
+}
+
+/// Opens the top segment of `strip` into a flap in place (the consecutive run's state change
+/// after PeelNeck, [`crate::tasks::consecutive`]): the segment's base joint goes, the segment is
+/// bent outwards about its inner lower edge by `flap_angle_rad` (the geometry [`add_strip`] gives
+/// an opened strip) and its link to the next segment is made again at the bent pose. Does nothing
+/// (returns false) if the top segment has already come off, its link is torn, or the strip has
+/// fewer than two segments.
+pub fn open_flap(physics: &mut PhysicsWorld, strip: &mut PeelStrip, flap_angle_rad: f32) -> bool {
+    if strip.segments.len() < 2 || strip.segments[0].base.is_none() || strip.segments[0].link.is_none() {
+        return false;
+    }
+    let Some(banana_pose) = physics.bodies.get(strip.banana_body).map(|b| *b.position()) else {
+        return false;
+    };
+    let half = strip.half_extents_m;
+    let rest = strip.rest_local[0];
+    let hinge = rest.transform_point(Vector::new(0.0, -half[1], -half[2]));
+    let frot = rest.rotation * Rotation::from_rotation_x(-flap_angle_rad);
+    let local = Pose::from_parts(hinge + frot * Vector::new(0.0, half[1], half[2]), frot);
+    for h in [strip.segments[0].base.take(), strip.segments[0].link.take()]
+        .into_iter()
+        .flatten()
+    {
+        physics.remove_impulse_joint(h);
+    }
+    if let Some(b) = physics.bodies.get_mut(strip.segments[0].body) {
+        b.set_position(banana_pose * local, true);
+        b.set_linvel(Vector::ZERO, true);
+        b.set_angvel(Vector::ZERO, true);
+    }
+    strip.rest_local[0] = local;
+    let (pk, pn) = (banana_pose * local, banana_pose * strip.rest_local[1]);
+    let frame = Pose::from_parts(pn.transform_point(Vector::new(0.0, 0.0, half[2])), pn.rotation);
+    let joint = FixedJointBuilder::new()
+        .local_frame1(pk.inverse() * frame)
+        .local_frame2(pn.inverse() * frame)
+        .contacts_enabled(false);
+    let (b1, b2) = (strip.segments[0].body, strip.segments[1].body);
+    strip.segments[0].link = Some(physics.insert_impulse_joint(b1, b2, joint));
+    strip.initially_attached = strip.initially_attached.saturating_sub(1);
+    true
 }
 
 /// The neck's bending stiffness and where it snaps (per episode).

@@ -808,6 +808,26 @@ pub fn side_by_side(stereo: &StereoImage) -> RgbImage {
     out
 }
 
+/// Tiles `images` row by row, `cols` per row, each in a cell of the largest width and height
+/// (black where an image is smaller).
+pub fn grid(images: &[RgbImage], cols: usize) -> RgbImage {
+    let cols = cols.max(1);
+    let cw = images.iter().map(|i| i.width).max().unwrap_or(0);
+    let ch = images.iter().map(|i| i.height).max().unwrap_or(0);
+    let rows = images.len().div_ceil(cols);
+    let w = cw * cols.min(images.len().max(1)) as u32;
+    let mut out = RgbImage::black(w, ch * rows as u32);
+    for (k, img) in images.iter().enumerate() {
+        let (x_off, y_off) = (cw * (k % cols) as u32, ch * (k / cols) as u32);
+        for y in 0..img.height {
+            let src = (y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize;
+            let dst = (((y + y_off) * w + x_off) * 3) as usize;
+            out.data[dst..dst + (img.width * 3) as usize].copy_from_slice(&img.data[src]);
+        }
+    }
+    out
+}
+
 /// Writes an RGB image as PNG.
 pub fn write_png(path: &std::path::Path, img: &RgbImage) -> Result<(), SimError> {
     let err = |reason: String| SimError::Png {

@@ -39,6 +39,7 @@ use serde::Serialize;
 
 pub mod banana_tasks;
 pub mod bowl_tasks;
+pub mod consecutive;
 pub mod neck_tasks;
 pub mod peel_tasks;
 
@@ -761,6 +762,41 @@ impl Expert for GraspNeckExpert {
     }
 }
 
+/// GraspNeck's expert from the world as it is (the banana in the left hand, which holds at
+/// `left`): approach to 5-8 cm above the neck's tip along its axis, then the closed-loop last
+/// inch and the grasp.
+fn grasp_neck_expert(world: &World, rng: &mut ChaCha8Rng, left: ArmTarget) -> GraspNeckExpert {
+    let start = world.tool_iso(ArmSide::Right);
+    let (tip, axis, _) = GraspNeckExpert::neck(world);
+    let yaw_ref = Rotation::from_rotation_z(rng.random_range(-0.4..0.4)) * (start.rotation * Vector::X);
+    let mut expert = GraspNeckExpert {
+        phase: Phase::Approach(0),
+        approach: random_approach(rng, start, start, 0.0, 0.0),
+        yaw_ref,
+        pre_height_m: rng.random_range(0.05..0.08),
+        grip_depth_frac: rng.random_range(0.6..0.75),
+        gain: rng.random_range(0.55..0.85),
+        left,
+        last: hold(world, ArmSide::Right),
+    };
+    let aim = tip
+        + axis * expert.pre_height_m
+        + Vector::new(
+            rng.random_range(-0.006..0.006),
+            rng.random_range(-0.006..0.006),
+            0.0,
+        );
+    let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
+    let preshape = rng.random_range(0.3..0.45);
+    expert.approach = random_approach(rng, start, goal, 0.0, preshape);
+    expert
+}
+
+/// GraspNeck's expert for the consecutive run ([`consecutive`]), from the world as PickUp left it.
+fn grasp_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Box<dyn Expert> {
+    Box::new(grasp_neck_expert(world, rng, hold(world, ArmSide::Left)))
+}
+
 fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let table = objects::random_table_in(cfg.backdrop, &mut rng);
@@ -811,28 +847,7 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
     let h = Bimanual::new(ArmTarget::from(left0), ArmTarget::from(right0));
     world.step_tick(&h)?;
     let start = world.tool_iso(ArmSide::Right);
-    let (tip, axis, _) = GraspNeckExpert::neck(&world);
-    let yaw_ref = Rotation::from_rotation_z(rng.random_range(-0.4..0.4)) * (start.rotation * Vector::X);
-    let mut expert = GraspNeckExpert {
-        phase: Phase::Approach(0),
-        approach: random_approach(&mut rng, start, start, 0.0, 0.0),
-        yaw_ref,
-        pre_height_m: rng.random_range(0.05..0.08),
-        grip_depth_frac: rng.random_range(0.6..0.75),
-        gain: rng.random_range(0.55..0.85),
-        left: ArmTarget::from(left0),
-        last: hold(&world, ArmSide::Right),
-    };
-    let aim = tip
-        + axis * expert.pre_height_m
-        + Vector::new(
-            rng.random_range(-0.006..0.006),
-            rng.random_range(-0.006..0.006),
-            0.0,
-        );
-    let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
-    let preshape = rng.random_range(0.3..0.45);
-    expert.approach = random_approach(&mut rng, start, goal, 0.0, preshape);
+    let expert = grasp_neck_expert(&world, &mut rng, ArmTarget::from(left0));
     Ok(TaskSetup {
         look_start_m: start.translation,
         world,

@@ -7,7 +7,7 @@
 
 use gcda_sim::collect::{CollectConfig, episode_seed, run_episode};
 use gcda_sim::peel::StripId;
-use gcda_sim::tasks::neck_tasks::{PUSH_OFFSET_M, PUSH_TICKS, neck_opened, push_step};
+use gcda_sim::tasks::neck_tasks::{PUSH_GRIP_DEPTH_M, PUSH_OFFSET_M, PUSH_TICKS, neck_opened, push_step};
 use gcda_sim::tasks::{self, TaskSetup, score};
 use gcda_sim::world::ArmTarget;
 use gcda_types::{ActionTypeLabel, ArmSide, Bimanual, SubtaskId, TaskId, VisionPreset};
@@ -242,23 +242,45 @@ fn holding_still_opens_nothing() {
 }
 
 #[test]
-fn push_moves_the_right_hand_thirty_millimetres_left() {
+fn push_moves_the_right_hand_thirty_millimetres_left_on_the_arc_about_the_left_grip() {
     let cfg = no_images();
     // A free right hand (GraspNeck's start), so the push meets nothing.
     let mut st = tasks::setup(TaskId::Banana, SubtaskId::GraspNeck, 61, &cfg.task).unwrap();
     let left = ArmTarget::from(st.world.state().left);
-    let p0 = st.world.tool_iso(ArmSide::Right).translation;
+    let pivot = Vector::from_array(gcda_types::push::grip_point(
+        &st.world.tool_pose(ArmSide::Left),
+        PUSH_GRIP_DEPTH_M,
+    ));
+    let (p0, r0) = {
+        let t = st.world.tool_iso(ArmSide::Right);
+        (t.translation, t.rotation)
+    };
     for _ in 0..PUSH_TICKS {
         let t = push_step(&st.world, left);
         st.world.step_tick(&t).unwrap();
     }
-    let d = st.world.tool_iso(ArmSide::Right).translation - p0;
-    let want = Vector::from_array(PUSH_OFFSET_M);
-    assert!((d - want).length() < 0.004, "moved {d:?}, want {want:?}");
+    let (p1, r1) = {
+        let t = st.world.tool_iso(ArmSide::Right);
+        (t.translation, t.rotation)
+    };
+    // 30 mm along -x, on the arc about the left grip point: the distance from it kept and the hand
+    // turned by the arc's angle (a free hand far from the grip moves across -x too).
+    let d = p1 - p0;
+    assert!((d.x - PUSH_OFFSET_M[0]).abs() < 0.002, "moved {d:?}");
+    assert!(
+        ((p1 - pivot).length() - (p0 - pivot).length()).abs() < 0.002,
+        "moved {d:?}"
+    );
+    let arc = (p1 - pivot).angle_between(p0 - pivot);
+    assert!(
+        (r1.angle_between(r0) - arc).abs() < 0.01,
+        "turned {} vs arc {arc}",
+        r1.angle_between(r0)
+    );
     // The runtime's hand-crafted Push* does the same.
     let rt = gcda_runtime::PushConfig::default();
     assert_eq!(
-        (rt.arm, rt.offset_m, rt.ticks),
-        (ArmSide::Right, PUSH_OFFSET_M, PUSH_TICKS)
+        (rt.arm, rt.offset_m, rt.ticks, rt.pivot_depth_m),
+        (ArmSide::Right, PUSH_OFFSET_M, PUSH_TICKS, Some(PUSH_GRIP_DEPTH_M))
     );
 }

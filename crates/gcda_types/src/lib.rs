@@ -10,9 +10,14 @@
 //! - [`vision`]: the `paper` and `sim` camera presets (raw, global and foveated resolutions).
 //! - [`subtask`]: subtask and task specifications exactly as Table I and the paper's text define them.
 //! - [`robot`]: the [`Robot`] and [`Clock`] traits.
+//! - [`push`]: the geometry of the hand-crafted Push* (the arc about the left grip point), shared
+//!   by the runtime and the simulator.
+//! - [`consecutive`]: the paper's Independent / Dependent scores of consecutive runs.
 
 pub mod arm;
+pub mod consecutive;
 pub mod error;
+pub mod push;
 pub mod robot;
 pub mod sensors;
 pub mod state;

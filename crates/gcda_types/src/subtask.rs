@@ -272,6 +272,11 @@ impl SubtaskSpec {
         )
     }
 
+    /// Whether the subtask is a pre-defined behaviour, not learned (Push*): no networks, no score.
+    pub fn is_hand_crafted(&self) -> bool {
+        self.network_type == NetworkType::HandCrafted
+    }
+
     /// Whether any step of this subtask uses a global-action network.
     pub fn has_global(&self) -> bool {
         !matches!(self.network_type, NetworkType::HandCrafted)

@@ -1,6 +1,7 @@
 //! One module per subcommand; [`dispatch`] routes a parsed [`Command`] to it.
 
 pub mod bench;
+pub mod consecutive;
 pub mod dataset;
 pub mod oracle;
 pub mod quickstart;

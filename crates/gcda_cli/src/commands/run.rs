@@ -210,17 +210,14 @@ pub fn closed_loop_trials(
     if let Some(dir) = trace {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let have = provider.subtasks();
-    let subtasks: Vec<SubtaskId> = task
-        .spec()
-        .subtasks
-        .iter()
-        .copied()
-        .filter(|s| have.contains(s))
-        .collect();
+    let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
     let Some(&first) = subtasks.first() else {
         bail!("none of the runs is a subtask of task `{}`", task.name());
     };
+    let learned = subtasks.iter().filter(|s| !s.spec().is_hand_crafted()).count();
+    // Several banana subtasks run in one world: the simulator's model changes between them as in
+    // its consecutive expert run (`gcda_sim::tasks::consecutive`).
+    let hand_overs = task == TaskId::Banana && subtasks.len() > 1;
     let bar = if progress {
         ProgressBar::new(trials as u64)
     } else {
@@ -272,20 +269,26 @@ pub fn closed_loop_trials(
             provider
         };
         let run = run_task(&mut robot, &mut clock, &mut controller, policies, &mut |r| {
-            scores.push(SubtaskScore {
-                subtask: r.subtask,
-                score: gcda_sim::score(r.subtask, &sim.borrow().world),
-                status: r.status.clone(),
-                ticks: r.ticks,
-                final_state: sim.borrow().world.state(),
-            });
+            if !r.subtask.spec().is_hand_crafted() {
+                scores.push(SubtaskScore {
+                    subtask: r.subtask,
+                    score: gcda_sim::score(r.subtask, &sim.borrow().world),
+                    status: r.status.clone(),
+                    ticks: r.ticks,
+                    final_state: sim.borrow().world.state(),
+                });
+            }
+            if hand_overs {
+                let world = &mut sim.borrow_mut().world;
+                gcda_sim::tasks::consecutive::hand_over(world, r.subtask, s, &cfg.task);
+            }
         });
         let safety_events = run
             .ticks
             .iter()
             .map(|t| t.loop_events.len() + t.report.as_ref().map_or(0, |r| r.safety_events.len()))
             .sum();
-        if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == subtasks.len() {
+        if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == learned {
             successes += 1;
         }
         if let (Some(writer), Some(log)) = (writer.as_mut(), robot.log.take()) {
@@ -336,6 +339,35 @@ pub fn closed_loop_trials(
         w.finish().context("finishing the rollout recording")?;
     }
     Ok(out)
+}
+
+/// The subtasks a run executes for the trained `have`, in `task`'s order: from the first trained
+/// one to the last, the hand-crafted ones between them included (Push*). A learned subtask
+/// between them without a model is an error: the subtasks run one after another in one world.
+fn consecutive_subtasks(task: TaskId, have: &[SubtaskId]) -> anyhow::Result<Vec<SubtaskId>> {
+    let all = task.spec().subtasks;
+    let at: Vec<usize> = (0..all.len()).filter(|&i| have.contains(&all[i])).collect();
+    let (Some(&a), Some(&b)) = (at.first(), at.last()) else {
+        return Ok(Vec::new());
+    };
+    let run = all[a..=b].to_vec();
+    let missing: Vec<&str> = run
+        .iter()
+        .filter(|s| !s.spec().is_hand_crafted() && !have.contains(s))
+        .map(|s| s.name())
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "the runs cover {} to {} of task `{}` but not {}: subtasks run one after another in one \
+             world, so every learned subtask between the first and the last needs a `--models` run \
+             (or evaluate them one at a time)",
+            all[a].name(),
+            all[b].name(),
+            task.name(),
+            missing.join(", ")
+        );
+    }
+    Ok(run)
 }
 
 /// The plotted facts of each tick: the effective arm's hand, gripper, target, predicted goal and
@@ -454,6 +486,16 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!("\n{}", score_table(args.task, &trials));
+    if trials.iter().any(|t| t.subtasks.len() > 1) {
+        let scores: Vec<Vec<(SubtaskId, f32)>> = trials
+            .iter()
+            .map(|t| t.subtasks.iter().map(|s| (s.subtask, s.score)).collect())
+            .collect();
+        println!(
+            "consecutive (paper, Fig. 13: Independent over the trials a subtask was executed in, Dependent over all):\n{}",
+            gcda_types::consecutive::markdown_table(args.task, &scores)
+        );
+    }
     if let Some(line) = gaze_error_line(&trials, &args.preset.preset()) {
         println!("{line}{}", if args.oracle_gaze { " (oracle gaze)" } else { "" });
     }
@@ -469,4 +511,53 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use SubtaskId::*;
+
+    #[test]
+    fn a_run_spans_the_first_to_the_last_trained_subtask_with_push_between() {
+        assert_eq!(
+            consecutive_subtasks(TaskId::Banana, &[PeelNeck, GraspNeck]).unwrap(),
+            vec![GraspNeck, Push, PeelNeck]
+        );
+        assert_eq!(
+            consecutive_subtasks(TaskId::Banana, &[ReachRight]).unwrap(),
+            vec![ReachRight]
+        );
+        assert_eq!(
+            consecutive_subtasks(TaskId::PickCoin, &[PickCoin]).unwrap(),
+            vec![PickCoin]
+        );
+        assert!(
+            consecutive_subtasks(TaskId::PickCoin, &[GraspNeck])
+                .unwrap()
+                .is_empty()
+        );
+        let whole: Vec<SubtaskId> = TaskId::Banana
+            .spec()
+            .subtasks
+            .iter()
+            .copied()
+            .filter(|s| *s != Push)
+            .collect();
+        assert_eq!(
+            consecutive_subtasks(TaskId::Banana, &whole).unwrap(),
+            TaskId::Banana.spec().subtasks.to_vec()
+        );
+    }
+
+    #[test]
+    fn a_gap_in_the_trained_subtasks_is_an_error_naming_the_missing_ones() {
+        let e = consecutive_subtasks(TaskId::Banana, &[GraspNeck, ReachRight, PeelLeft]).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("peel-neck") && msg.contains("reposition") && msg.contains("reach-left"),
+            "{msg}"
+        );
+        assert!(!msg.contains("push,") && !msg.contains("grasp-neck,"), "{msg}");
+    }
 }

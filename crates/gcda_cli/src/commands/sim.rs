@@ -1,4 +1,4 @@
-//! `gcda sim collect|render|replay`: the built-in simulated dual-UR5 bench.
+//! `gcda sim collect|render|replay|consecutive`: the built-in simulated dual-UR5 bench.
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
@@ -176,6 +176,10 @@ pub enum SimCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// The scripted experts peel whole bananas, every subtask in one world from the state the
+    /// previous one left (the paper's consecutive run); prints the Independent / Dependent scores
+    /// and success rates.
+    Consecutive(super::consecutive::ConsecutiveArgs),
     /// Re-execute a recorded episode in the simulator and report where it ends.
     Replay {
         /// Dataset written by `gcda sim collect`.
@@ -260,6 +264,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        SimCommand::Consecutive(a) => super::consecutive::run(a),
         SimCommand::Replay {
             dataset,
             episode,

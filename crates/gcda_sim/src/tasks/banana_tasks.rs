@@ -186,7 +186,7 @@ fn free_banana(physics: &mut PhysicsWorld, banana: &Banana) {
 }
 
 /// Whether both fingers of `side` touch the banana's body.
-fn held_by(world: &World, side: ArmSide, banana: &Banana) -> bool {
+pub(super) fn held_by(world: &World, side: ArmSide, banana: &Banana) -> bool {
     world.finger_colliders(side).iter().all(|&f| {
         banana.body_colliders.iter().any(|&c| {
             world
@@ -389,6 +389,71 @@ impl super::Expert for PickUpExpert {
     }
 }
 
+/// The roll about the left tool's axis that stands the grasped banana up in PickUp's held pose:
+/// the chord from the grip point (15 mm inside the pads) to the neck's base along the tool's
+/// `y` (world up), so the neck points up whichever way the banana bends (clamped to 0.8 rad).
+/// The held pose's tool `y` is world up, so the banana stands as GraspNeck's start state holds
+/// it (its chord from the grip to the neck within ~0.1 rad of vertical).
+fn upright_roll(world: &World) -> f32 {
+    let Some((banana, body)) = world
+        .scene
+        .banana
+        .as_ref()
+        .and_then(|b| Some((b, world.physics.bodies.get(b.body)?)))
+    else {
+        return 0.0;
+    };
+    let tool = world.tool_iso(ArmSide::Left);
+    let grip = tool.translation - (tool.rotation * Vector::Z) * 0.015;
+    let chord = body.position().transform_point(banana.neck_base_local()) - grip;
+    let c = tool.rotation.inverse() * chord;
+    if c.x.abs() + c.y.abs() < 1e-4 {
+        return 0.0;
+    }
+    c.x.atan2(c.y).clamp(-0.8, 0.8)
+}
+
+/// PickUp's expert from the world as it is (the left hand closed on the banana): lift 6-10 cm,
+/// then carry to a pose drawn in [`PICK_UP_END`]; the right hand at `right`.
+fn pick_up_expert(world: &World, rng: &mut ChaCha8Rng, right: ArmTarget) -> PickUpExpert {
+    let start = world.tool_iso(ArmSide::Left);
+    let lift_to = Pose::from_parts(
+        start.translation + Vector::Z * rng.random_range(0.06..0.10),
+        start.rotation,
+    );
+    let held = PICK_UP_END.draw(rng);
+    let goal = Pose::from_parts(
+        Vector::from_array(held.pose.position_m),
+        pose_to_iso(&held.pose).rotation * Rotation::from_rotation_z(upright_roll(world)),
+    );
+    let leg = |start: Pose, goal: Pose, ticks: usize, via: Vector, warp: f32| Approach {
+        start,
+        goal,
+        via_m: via,
+        ticks,
+        warp,
+        gripper_from: 1.0,
+        gripper_to: 1.0,
+    };
+    let lift = leg(start, lift_to, rng.random_range(3..=5), Vector::ZERO, 1.0);
+    let carry_ticks = rng.random_range(6..=10);
+    let via = Vector::Z * rng.random_range(0.0..0.04);
+    let carry = leg(lift_to, goal, carry_ticks, via, rng.random_range(0.8..1.25));
+    PickUpExpert {
+        lift,
+        carry,
+        k: 0,
+        right,
+        last: hold(world, ArmSide::Left),
+    }
+}
+
+/// PickUp's expert for the consecutive run ([`super::consecutive`]), from the world as
+/// GraspBanana left it; the right hand holds where it is.
+pub(super) fn pick_up_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Box<dyn super::Expert> {
+    Box::new(pick_up_expert(world, rng, hold(world, ArmSide::Right)))
+}
+
 pub(super) fn setup_pick_up(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // The hand starts high; the grasp is placed below after the banana settled.
@@ -422,35 +487,7 @@ pub(super) fn setup_pick_up(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, Si
     }
     world.scene.table_press_n = Bimanual::default();
     let start = world.tool_iso(ArmSide::Left);
-    let lift_to = Pose::from_parts(
-        start.translation + Vector::Z * rng.random_range(0.06..0.10),
-        start.rotation,
-    );
-    let held = PICK_UP_END.draw(&mut rng);
-    let goal = Pose::from_parts(
-        Vector::from_array(held.pose.position_m),
-        pose_to_iso(&held.pose).rotation,
-    );
-    let leg = |start: Pose, goal: Pose, ticks: usize, via: Vector, warp: f32| Approach {
-        start,
-        goal,
-        via_m: via,
-        ticks,
-        warp,
-        gripper_from: 1.0,
-        gripper_to: 1.0,
-    };
-    let lift = leg(start, lift_to, rng.random_range(3..=5), Vector::ZERO, 1.0);
-    let carry_ticks = rng.random_range(6..=10);
-    let via = Vector::Z * rng.random_range(0.0..0.04);
-    let carry = leg(lift_to, goal, carry_ticks, via, rng.random_range(0.8..1.25));
-    let expert = PickUpExpert {
-        lift,
-        carry,
-        k: 0,
-        right,
-        last: hold(&world, ArmSide::Left),
-    };
+    let expert = pick_up_expert(&world, &mut rng, right);
     Ok(TaskSetup {
         look_start_m: start.translation,
         world,

@@ -5,16 +5,18 @@
 //! # Push*
 //! The paper: "a pre-defined behavior that pushes the banana's neck 30 mm to the left between
 //! GraspNeck and PeelNeck was adopted to prevent the banana from tilting". [`push_step`] is that
-//! behaviour for the simulator's expert chain, tick by tick: the right hand's *executed* pose plus
-//! [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] (10 mm in world `-x` per 5 Hz tick, three ticks), the left
-//! hand holding. It is what the runtime's `gcda_runtime::sequencer::PushConfig` default does
-//! (`Command::Delta` of `offset_m / ticks` per tick, applied to the executed state); keep the two
-//! constants equal. No `(Banana, Push)` setup is provided: the simulated left grip is a rigid
-//! joint, so pushing the grasped neck 30 mm would fight it instead of turning the banana in the
-//! hand as the real gripper lets it (tried from PeelNeck's start, seeds 0-5: the push bent the
-//! hinged neck open every time). PeelNeck's start state therefore places the push's outcome
-//! directly: the banana turned in the left grip (about the grip point) so that the right hand's
-//! grip point on the neck sits 30 mm further in `-x`, the right hand closed on it.
+//! behaviour for the simulator's expert chain, tick by tick: from the right hand's *executed* pose,
+//! [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] (10 mm in world `-x` per 5 Hz tick, three ticks) along the
+//! arc about the left grip point, the hand turning with the banana (`gcda_types::push`), the
+//! left hand holding. It is what the runtime's `gcda_runtime::sequencer::PushConfig` default does
+//! (`Command::Delta` of the same step per tick, from the executed state); keep the constants
+//! equal. No `(Banana, Push)` setup is provided: in the independent start states the left grip is
+//! a rigid joint, which a push would fight instead of turning the banana in the hand as the real
+//! gripper lets it (tried from PeelNeck's start, seeds 0-5: the push bent the hinged neck open
+//! every time); the consecutive run loosens the grip for the push (`super::consecutive`).
+//! PeelNeck's start state places the push's outcome directly: the banana turned in the left grip
+//! (about the grip point) so that the right hand's grip point on the neck sits 30 mm further in
+//! `-x`, the right hand closed on it.
 //!
 //! # PeelNeck start state
 //! As GraspNeck's banana (shape, left-hand pose, lean, yaw drawn as there; cloth, 0-3
@@ -65,13 +67,18 @@ const FEEL_FORCE_N: f32 = 3.0;
 /// Gripper command while reaching into the neck before the (unrecorded) closing ticks.
 const PRESHAPE: f32 = 0.35;
 
-/// One tick of Push*: the right hand's executed pose moved by [`PUSH_OFFSET_M`] / [`PUSH_TICKS`],
-/// the gripper as it is (closed on the neck); the left hand at `left`.
+/// How far inside the left pads Push* turns the banana about, along the left tool axis, metres
+/// (the grip point of the start states that put a banana in the left hand).
+pub const PUSH_GRIP_DEPTH_M: f32 = 0.015;
+
+/// One tick of Push*: the right hand's executed pose moved [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] along
+/// the arc about the left grip point ([`gcda_types::push::push_pose`], as the runtime's Push*
+/// does), the gripper as it is (closed on the neck); the left hand at `left`.
 pub fn push_step(world: &World, left: ArmTarget) -> Bimanual<ArmTarget> {
     let mut right = hold(world, ArmSide::Right);
-    for (p, d) in right.pose.position_m.iter_mut().zip(PUSH_OFFSET_M) {
-        *p += d / PUSH_TICKS as f32;
-    }
+    let pivot = gcda_types::push::grip_point(&world.tool_pose(ArmSide::Left), PUSH_GRIP_DEPTH_M);
+    let step = PUSH_OFFSET_M.map(|d| d / PUSH_TICKS as f32);
+    right.pose = gcda_types::push::push_pose(&right.pose, pivot, step);
     Bimanual::new(left, right)
 }
 
@@ -264,6 +271,182 @@ impl super::Expert for PeelNeckExpert {
     }
 }
 
+/// PeelNeck's expert from the world as it is (the right hand closed on the neck): `pivot_b` is
+/// the neck's base and `(axis_b, normal_b)` the bend axis and the neck strip's outward normal,
+/// banana frame; the left hand holds at `left`.
+fn peel_neck_expert(
+    world: &World,
+    rng: &mut ChaCha8Rng,
+    pivot_b: Vector,
+    (axis_b, normal_b): (Vector, Vector),
+    left: ArmTarget,
+) -> PeelNeckExpert {
+    let grasp_b = PeelNeckExpert::banana_pose(world).inverse() * world.tool_iso(ArmSide::Right);
+    PeelNeckExpert {
+        phase: NeckPhase::Bend(0),
+        grasp_b,
+        pivot_b,
+        axis_b,
+        normal_b,
+        bend_step_rad: rng.random_range(0.05..0.08),
+        bend_rad: 0.0,
+        out_len_m: rng.random_range(0.025..0.035),
+        out_ticks: rng.random_range(3..5),
+        pull_len_frac: rng.random_range(1.0..1.2),
+        pull_out: rng.random_range(0.5..0.8),
+        pull_ticks: rng.random_range(7..10),
+        pull: None,
+        left,
+        last: hold(world, ArmSide::Right),
+    }
+}
+
+/// The bend axis and the neck strip's outward normal (both banana frame, unit) of a banana of
+/// `shape` whose neck strip lies at `neck_azimuth` (as PeelNeck's start state computes them).
+fn bend_frame(shape: &BananaShape, neck_azimuth: f32) -> (Vector, Vector) {
+    let (_, tangent) = shape.axis_at(shape.length_m);
+    let normal_local = peel::surface_normal(shape, shape.length_m * 0.985, neck_azimuth);
+    let n_local = (normal_local - tangent * normal_local.dot(tangent)).normalize_or(Vector::X);
+    (tangent.cross(n_local).normalize_or(Vector::Y), n_local)
+}
+
+/// PeelNeck's expert for the consecutive run ([`super::consecutive`]), from the world after
+/// Push* with the peel model attached ([`attach_peel_model`]). `None` without a neck strip.
+pub(super) fn peel_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Option<Box<dyn super::Expert>> {
+    let banana = world.scene.banana.as_ref()?;
+    let azimuth = neck_strip(world)?.azimuth_rad;
+    let frame = bend_frame(&banana.shape, azimuth);
+    let pivot_b = banana.neck_base_local();
+    Some(Box::new(peel_neck_expert(
+        world,
+        rng,
+        pivot_b,
+        frame,
+        hold(world, ArmSide::Left),
+    )))
+}
+
+/// Push* as an expert of the consecutive run: [`push_step`] for [`PUSH_TICKS`] ticks, the left
+/// hand holding; the operator looks at the neck.
+struct PushExpert {
+    k: usize,
+    left: ArmTarget,
+}
+
+impl super::Expert for PushExpert {
+    fn step(&mut self, world: &World) -> ExpertCommand {
+        let look = world
+            .scene
+            .banana
+            .as_ref()
+            .and_then(|b| b.neck_centre_in_world(&world.physics))
+            .unwrap_or(Vector::ZERO);
+        let done = self.k >= PUSH_TICKS;
+        self.k += 1;
+        let targets = if done {
+            Bimanual::new(self.left, hold(world, ArmSide::Right))
+        } else {
+            push_step(world, self.left)
+        };
+        ExpertCommand {
+            targets,
+            look_at_m: look,
+            done,
+        }
+    }
+}
+
+/// Push*'s expert for the consecutive run, from the world as GraspNeck left it.
+pub(super) fn push_expert_from(world: &World) -> Box<dyn super::Expert> {
+    Box::new(PushExpert {
+        k: 0,
+        left: hold(world, ArmSide::Left),
+    })
+}
+
+/// The peel model of PeelNeck's start state, attached in place to the banana of the consecutive
+/// run after Push* (see [`super::consecutive`]): the neck hinged (bends on a spring, snaps open),
+/// the neck, right and left strips on the banana, none opened; the pulp breaks above 12-16 N.
+/// Where the strips lie is decided by where the banana faces now, so that they face where they
+/// face in PeelNeck's start state: the neck strip towards the right arm (`+x`, plus 0-0.2 rad),
+/// the right strip 60-120 degrees round from it where the surface faces the camera most, the
+/// left strip opposite the right one (away from the camera). Does nothing without a banana.
+pub(super) fn attach_peel_model(world: &mut World, rng: &mut ChaCha8Rng) {
+    let Some(mut banana) = world.scene.banana.take() else {
+        return;
+    };
+    let shape = banana.shape;
+    let width = rng.random_range(0.010..0.012);
+    let neck_azimuth = rng.random_range(0.0..0.2);
+    let jitter = rng.random_range(-0.2..0.2);
+    let strengths = [
+        TearStrength::random(rng),
+        TearStrength::random(rng),
+        TearStrength::random(rng),
+    ];
+    let neck_spec = NeckSpec::random(rng);
+    banana.pulp_crush_force_n = rng.random_range(12.0..16.0);
+    let pose = world
+        .physics
+        .bodies
+        .get(banana.body)
+        .map(|b| *b.position())
+        .unwrap_or(Pose::IDENTITY);
+    let camera = Vector::from_array(world.config.layout.camera.center_m);
+    // How much the surface at arc length `s` and `azimuth` faces `towards(point)`.
+    let facing = |s: f32, azimuth: f32, towards: &dyn Fn(Vector) -> Vector| {
+        let n = pose.rotation * peel::surface_normal(&shape, s, azimuth);
+        let p = pose.transform_point(shape.axis_at(s).0);
+        n.dot(towards(p))
+    };
+    let (s_top, s_mid) = (0.985 * shape.length_m, 0.7 * shape.length_m);
+    let degrees = |lo: i32, hi: i32| (lo..=hi).map(|d| (d as f32).to_radians());
+    // The neck strip: where the neck's side faces the right arm (+x) most, as in PeelNeck's
+    // start state (its concave side towards the right arm), plus the drawn 0-0.2 rad.
+    let neck = degrees(-180, 179)
+        .max_by(|a, b| {
+            let f = |x: f32| facing(s_top, x, &|_| Vector::X);
+            f(*a).total_cmp(&f(*b))
+        })
+        .unwrap_or(0.0)
+        + neck_azimuth;
+    // The right strip: 60-120 degrees round from it, where the surface faces the camera most
+    // (the drawn jitter kept inside that range); the left strip opposite it.
+    let to_camera = |p: Vector| (camera - p).normalize_or(Vector::Z);
+    let side = degrees(60, 120)
+        .chain(degrees(-120, -60))
+        .max_by(|a, b| {
+            let f = |x: f32| facing(s_mid, neck + x, &to_camera);
+            f(*a).total_cmp(&f(*b))
+        })
+        .unwrap_or(-std::f32::consts::FRAC_PI_2);
+    let (lo, hi) = (std::f32::consts::FRAC_PI_3, 2.0 * std::f32::consts::FRAC_PI_3);
+    let side = side.signum() * (side.abs() + 0.25 * jitter).clamp(lo, hi);
+    let right = neck + side;
+    let left = right - side.signum() * std::f32::consts::PI;
+    let spec = |id, azimuth_rad: f32, strength| StripSpec {
+        id,
+        azimuth_rad,
+        width_m: width,
+        segments: 4,
+        opened: false,
+        flap_angle_rad: 0.0,
+        present: true,
+        strength,
+    };
+    let specs = [
+        spec(StripId::Neck, neck, strengths[0]),
+        spec(StripId::Right, right, strengths[1]),
+        spec(StripId::Left, left, strengths[2]),
+    ];
+    peel::hinge_neck(&mut world.physics, &mut banana, neck_spec);
+    for s in &specs {
+        let strip = peel::add_strip(&mut world.physics, banana.body, &shape, s);
+        world.scene.strips.push(strip);
+    }
+    world.scene.banana = Some(banana);
+}
+
 /// PeelNeck (see the module doc).
 pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     // The banana: its own stream (shared between episodes with `banana_seed`).
@@ -319,10 +502,7 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     let banana_pose = rotate_about(before, grip_world, push_axis, angle);
     // The grasp on the pushed neck: tool z down the neck, closing axis across the bend direction.
     let axis_w = banana_pose.rotation * tangent;
-    let s_top = shape.length_m * 0.985;
-    let normal_local = peel::surface_normal(&shape, s_top, neck_azimuth);
-    let n_local = (normal_local - tangent * normal_local.dot(tangent)).normalize_or(Vector::X);
-    let bend_axis_local = tangent.cross(n_local).normalize_or(Vector::Y);
+    let (bend_axis_local, n_local) = bend_frame(&shape, neck_azimuth);
     let z = -axis_w;
     let x = Rotation::from_axis_angle(axis_w, yaw_jitter) * (banana_pose.rotation * bend_axis_local);
     let y = z.cross(x);
@@ -372,24 +552,7 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     for _ in 0..2 {
         world.step_tick(&Bimanual::new(left, closed))?;
     }
-    let grasp_b = PeelNeckExpert::banana_pose(&world).inverse() * world.tool_iso(ArmSide::Right);
-    let expert = PeelNeckExpert {
-        phase: NeckPhase::Bend(0),
-        grasp_b,
-        pivot_b,
-        axis_b: bend_axis_local,
-        normal_b: n_local,
-        bend_step_rad: rng.random_range(0.05..0.08),
-        bend_rad: 0.0,
-        out_len_m: rng.random_range(0.025..0.035),
-        out_ticks: rng.random_range(3..5),
-        pull_len_frac: rng.random_range(1.0..1.2),
-        pull_out: rng.random_range(0.5..0.8),
-        pull_ticks: rng.random_range(7..10),
-        pull: None,
-        left,
-        last: hold(&world, ArmSide::Right),
-    };
+    let expert = peel_neck_expert(&world, &mut rng, pivot_b, (bend_axis_local, n_local), left);
     Ok(TaskSetup {
         look_start_m: world.tool_iso(ArmSide::Right).translation,
         world,

@@ -201,7 +201,10 @@ pub(crate) struct Repose {
 
 impl Repose {
     fn random(banana_seed: u64) -> Repose {
-        let mut rng = ChaCha8Rng::seed_from_u64(banana_seed ^ 0x4e90_5e00);
+        Repose::draw(&mut ChaCha8Rng::seed_from_u64(banana_seed ^ 0x4e90_5e00))
+    }
+
+    fn draw(rng: &mut ChaCha8Rng) -> Repose {
         Repose {
             roll_rad: rng.random_range(1.40..1.75),
             raise_m: rng.random_range(0.05..0.08),
@@ -738,6 +741,9 @@ pub(super) fn score_peel(world: &World, id: StripId) -> f32 {
 struct RepositionExpert {
     k: usize,
     approach: Approach,
+    /// The consecutive run's right hand: let go of the peeled strip and move away to a parked
+    /// pose before the roll (`None`: it starts parked, as in Reposition's start state).
+    retreat: Option<Approach>,
     right: ArmTarget,
     last: ArmTarget,
 }
@@ -748,10 +754,19 @@ impl super::Expert for RepositionExpert {
             .and_then(|s| s.border_in_world(&world.physics))
             .map(|(b, _)| b)
             .unwrap_or(Vector::ZERO);
-        let done = self.k >= self.approach.ticks;
+        let back = self.retreat.map_or(0, |r| r.ticks);
+        let done = self.k >= back + self.approach.ticks;
         if !done {
-            let (pose, gripper) = self.approach.at(self.k);
-            self.last = ArmTarget { pose, gripper };
+            match self.retreat {
+                Some(r) if self.k < back => {
+                    let (pose, gripper) = r.at(self.k);
+                    self.right = ArmTarget { pose, gripper };
+                }
+                _ => {
+                    let (pose, gripper) = self.approach.at(self.k - back);
+                    self.last = ArmTarget { pose, gripper };
+                }
+            }
             self.k += 1;
         }
         ExpertCommand {
@@ -806,6 +821,7 @@ pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
     let expert = RepositionExpert {
         k: 0,
         approach,
+        retreat: None,
         right,
         last: hold(&world, ArmSide::Left),
     };
@@ -816,6 +832,114 @@ pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
         effective_arm: ArmSide::Left,
         effective_finger: None,
         case: HardToReachCase::Normal,
+    })
+}
+
+/// ReachRight's (`id = Right`) or ReachLeft's (`id = Left`) expert for the consecutive run
+/// ([`super::consecutive`]), the normal case from wherever the right hand is: the gripper opens
+/// at once (it lets go of the strip the last peel pulled off), a min-jerk approach to 4-7 cm out
+/// along the flap, then the closed-loop last inch. `None` without the strip.
+pub(super) fn reach_expert_from(
+    world: &World,
+    id: StripId,
+    rng: &mut ChaCha8Rng,
+) -> Option<Box<dyn super::Expert>> {
+    let (border, flap) = strip_of(world, id)?.border_in_world(&world.physics)?;
+    let depth_m = rng.random_range(0.005..0.007);
+    let start = world.tool_iso(ArmSide::Right);
+    let z = flap.rotation * Vector::Z;
+    let aim = reach_tcp(world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER)
+        + z * rng.random_range(0.04..0.07)
+        + Vector::new(
+            rng.random_range(-0.005..0.005),
+            rng.random_range(-0.005..0.005),
+            rng.random_range(-0.005..0.005),
+        );
+    let goal = Pose::from_parts(aim, flap_rot(id, &flap));
+    let approach = random_approach(rng, start, goal, 0.0, REACH_GRIPPER);
+    Some(Box::new(ReachExpert {
+        strip: id,
+        phase: Phase::Approach(0),
+        approach,
+        depth_m,
+        gain: rng.random_range(0.6..0.85),
+        left: hold(world, ArmSide::Left),
+        last: hold(world, ArmSide::Right),
+    }))
+}
+
+/// PeelRight's or PeelLeft's expert for the consecutive run, from the world as the reach left it.
+pub(super) fn peel_expert_from(world: &World, id: StripId, rng: &mut ChaCha8Rng) -> Box<dyn super::Expert> {
+    Box::new(PeelExpert {
+        strip: id,
+        phase: Phase::Close(0),
+        depth_m: rng.random_range(0.005..0.007),
+        out_len_m: rng.random_range(0.03..0.04),
+        out_ticks: rng.random_range(3..5),
+        pull_len_m: rng.random_range(0.08..0.11),
+        pull_out: rng.random_range(0.6..0.9),
+        pull_ticks: rng.random_range(6..9),
+        pull: None,
+        hold_closed: id != StripId::Left,
+        left: hold(world, ArmSide::Left),
+        last: hold(world, ArmSide::Right),
+    })
+}
+
+/// Reposition's expert for the consecutive run: the left hand's roll and lift ([`Repose`]) from
+/// where it is, the roll's sense chosen so that the left strip ends up facing up (the banana of a
+/// consecutive run may hang either way round in the hand). Before it, the right hand lets go of
+/// the peeled strip and moves away (bowing out from the banana) to a pose drawn as in
+/// Reposition's start state, where the right hand starts parked.
+pub(super) fn reposition_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Box<dyn super::Expert> {
+    let mut repose = Repose::draw(rng);
+    let start = world.tool_iso(ArmSide::Left);
+    if let Some(rest) = strip_of(world, StripId::Left).and_then(|s| s.rest_pose_in_world(&world.physics, 1)) {
+        let n = rest.rotation * Vector::Y;
+        let axis = (start.rotation * Vector::Z).normalize_or(Vector::X);
+        let up = |roll: f32| (Rotation::from_axis_angle(axis, roll) * n).z;
+        if up(-repose.roll_rad) > up(repose.roll_rad) {
+            repose.roll_rad = -repose.roll_rad;
+        }
+    }
+    let left_now = world.state().left;
+    let goal = pose_to_iso(&repose.apply(&left_now).pose);
+    let approach = Approach {
+        start,
+        goal,
+        via_m: Vector::new(
+            rng.random_range(-0.01..0.01),
+            rng.random_range(-0.01..0.01),
+            rng.random_range(0.0..0.02),
+        ),
+        ticks: rng.random_range(8..13),
+        warp: rng.random_range(0.8..1.25),
+        gripper_from: left_now.gripper,
+        gripper_to: left_now.gripper,
+    };
+    // The right hand opens and moves away first, bowing out from the banana.
+    let tcp = world.tool_iso(ArmSide::Right);
+    let centre = world
+        .scene
+        .banana
+        .as_ref()
+        .and_then(|b| {
+            let body = world.physics.bodies.get(b.body)?;
+            Some(
+                body.position()
+                    .transform_point(b.shape.axis_at(0.5 * b.shape.length_m).0),
+            )
+        })
+        .unwrap_or(tcp.translation);
+    let park = parked_right_hand(rng);
+    let mut retreat = random_approach(rng, tcp, pose_to_iso(&park.pose), 0.0, 0.0);
+    retreat.via_m = (tcp.translation - centre).normalize_or(Vector::Z) * 0.05 + Vector::Z * 0.03;
+    Box::new(RepositionExpert {
+        k: 0,
+        approach,
+        retreat: Some(retreat),
+        right: hold(world, ArmSide::Right),
+        last: hold(world, ArmSide::Left),
     })
 }
 
