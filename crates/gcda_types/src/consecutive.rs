@@ -36,10 +36,9 @@ fn next_executed(prev: SubtaskId, score: f32) -> bool {
     score > 0.5 || prev == SubtaskId::PeelRight
 }
 
-/// Per scored subtask of `task`, its Independent and Dependent scores over `trials`, each trial a
-/// list of (subtask, score) in the order they ran. A subtask missing from a trial (the run stopped
-/// before it) is not executed there.
-pub fn consecutive_scores(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> Vec<ConsecutiveScore> {
+/// The scored subtasks of `task` that `trials` cover, in the task's order: from the first one any
+/// trial ran to the last one any trial ran (a run of part of the task starts where it starts).
+fn covered(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> Vec<SubtaskId> {
     let scored: Vec<SubtaskId> = task
         .spec()
         .subtasks
@@ -47,6 +46,19 @@ pub fn consecutive_scores(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> Vec
         .copied()
         .filter(|s| !s.spec().is_hand_crafted())
         .collect();
+    let seen = |s: &SubtaskId| trials.iter().any(|t| t.iter().any(|(x, _)| x == s));
+    match (scored.iter().position(seen), scored.iter().rposition(seen)) {
+        (Some(a), Some(b)) => scored[a..=b].to_vec(),
+        _ => scored,
+    }
+}
+
+/// Per scored subtask of `task` that the trials cover ([`covered`]: all of them for whole runs),
+/// its Independent and Dependent scores over `trials`, each trial a list of (subtask, score) in
+/// the order they ran. A subtask missing from a trial (the run stopped before it) is not executed
+/// there.
+pub fn consecutive_scores(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> Vec<ConsecutiveScore> {
+    let scored = covered(task, trials);
     let mut out: Vec<ConsecutiveScore> = scored
         .iter()
         .map(|&subtask| ConsecutiveScore {
@@ -83,15 +95,10 @@ pub fn consecutive_scores(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> Vec
     out
 }
 
-/// Trials in which every scored subtask of `task` ran and succeeded (score > 0.5).
+/// Trials in which every scored subtask of `task` that the trials cover ran and succeeded
+/// (score > 0.5).
 pub fn total_successes(task: TaskId, trials: &[Vec<(SubtaskId, f32)>]) -> usize {
-    let scored: Vec<SubtaskId> = task
-        .spec()
-        .subtasks
-        .iter()
-        .copied()
-        .filter(|s| !s.spec().is_hand_crafted())
-        .collect();
+    let scored = covered(task, trials);
     trials
         .iter()
         .filter(|t| {
@@ -187,5 +194,25 @@ mod tests {
                 .all(|x| x.independent.is_none() && x.dependent == 0.0)
         );
         assert!(markdown_table(TaskId::Banana, &[]).contains("0/0"));
+    }
+
+    #[test]
+    fn a_run_of_part_of_the_task_is_scored_from_its_first_subtask() {
+        let t = vec![(GraspNeck, 1.0), (PeelNeck, 0.5)];
+        let s = consecutive_scores(
+            TaskId::Banana,
+            &[t.clone(), vec![(GraspNeck, 0.0), (PeelNeck, 1.0)]],
+        );
+        assert_eq!(
+            s.iter().map(|x| x.subtask).collect::<Vec<_>>(),
+            vec![GraspNeck, PeelNeck]
+        );
+        assert_eq!((s[0].executed, s[1].executed), (2, 1));
+        assert_eq!(s[1].independent, Some(0.5));
+        assert_eq!(total_successes(TaskId::Banana, &[t]), 0);
+        assert_eq!(
+            total_successes(TaskId::Banana, &[vec![(GraspNeck, 1.0), (PeelNeck, 1.0)]]),
+            1
+        );
     }
 }

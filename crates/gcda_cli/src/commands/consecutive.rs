@@ -29,7 +29,7 @@ pub struct ConsecutiveArgs {
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
     /// Write `report.md`, `trials.json` and, for the first `--pictures` trials, a picture of the
-    /// left camera at the end of every subtask (`trial_NNN.png`) here.
+    /// left camera (half size) at the end of every subtask (`trial_NNN.png`, five per row) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Trials to draw pictures of (with `--out`).
@@ -82,7 +82,9 @@ pub fn run(args: &ConsecutiveArgs) -> anyhow::Result<ExitCode> {
         let mut frames: Vec<RgbImage> = Vec::new();
         let subtasks = run_experts(seed, &cfg.task, |_, world| {
             if draw {
-                frames.push(gcda_sim::render::render_raw(&world.physics, &world.rig, &cfg.render).left);
+                // Half size: ten tiles of the raw left image per trial.
+                let left = gcda_sim::render::render_raw(&world.physics, &world.rig, &cfg.render).left;
+                frames.push(left.resize_area(left.width / 2, left.height / 2));
             }
         })
         .with_context(|| format!("consecutive trial {i} (seed {seed})"))?;

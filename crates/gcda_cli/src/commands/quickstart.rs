@@ -27,8 +27,11 @@ pub struct QuickstartArgs {
     /// Run directory (dataset, pictures, report).
     #[arg(long, default_value = "runs/quickstart")]
     pub out: PathBuf,
-    /// PickCoin demonstrations to collect.
-    #[arg(long, default_value_t = 120)]
+    /// PickCoin demonstrations to collect. The defaults (80 demonstrations, 4 epochs) are sized to
+    /// the README's 15-minute target on the 2-core dev machine on a slow day: on 2026-12-16 the
+    /// earlier defaults (120, 12) took 35 min there (training 1614 s, the 20 trials 382 s; 17.5 min
+    /// on 2026-12-13 with the same code path). `--episodes 120 --epochs 12` is the fuller run.
+    #[arg(long, default_value_t = 80)]
     pub episodes: usize,
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
@@ -36,7 +39,7 @@ pub struct QuickstartArgs {
     /// Epochs of the local-action network and the gaze predictor (the ATC gets 1/6, at least 1: on
     /// the 120-demo set it reached 99.3% validation accuracy after 2 epochs, 99.7% after 4; the
     /// global-action network 5/12, at least 1: its best validation loss came at epoch 4 of 12).
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = 4)]
     pub epochs: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
