@@ -160,3 +160,43 @@ fn reach_right_collects_normal_and_hard_to_reach_episodes_into_one_dataset() {
     assert!(!o.status.success());
     assert!(text(&o).contains("from-right"), "{}", text(&o));
 }
+
+#[test]
+fn sim_consecutive_peels_a_banana_and_writes_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cons");
+    let o = gcda(
+        &[
+            "sim",
+            "consecutive",
+            "--episodes",
+            "1",
+            "--seed",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let s = text(&o);
+    // Every scored subtask in one table, with the paper's two scores and the total.
+    for name in [
+        "grasp-banana",
+        "peel-neck",
+        "reposition",
+        "peel-left",
+        "total (every subtask)",
+    ] {
+        assert!(s.contains(name), "{name} missing: {s}");
+    }
+    assert!(s.contains("independent") && s.contains("dependent"), "{s}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("trial_000.png"), "{report}");
+    let png = gcda_data::read_png(out.join("trial_000.png")).unwrap();
+    // Ten subtasks, five half-size (256 x 144) tiles per row.
+    assert_eq!((png.width, png.height), (5 * 256, 2 * 144));
+    let trials: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trials.json")).unwrap()).unwrap();
+    assert_eq!(trials[0]["subtasks"].as_array().unwrap().len(), 10);
+}
