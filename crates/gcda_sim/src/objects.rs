@@ -95,6 +95,16 @@ impl Banana {
         Some(tip - axis * (0.5 * self.neck_length_m))
     }
 
+    /// The point on the banana's axis halfway along its length, world frame (where PickUp's
+    /// operator looks).
+    pub fn middle_in_world(&self, physics: &PhysicsWorld) -> Option<Vector> {
+        let body = physics.bodies.get(self.body)?;
+        Some(
+            body.position()
+                .transform_point(self.shape.axis_at(0.5 * self.shape.length_m).0),
+        )
+    }
+
     /// Neck tip and axis in the world frame (PeelNeck: of the neck body, bent as it is).
     pub fn neck_in_world(&self, physics: &PhysicsWorld) -> Option<(Vector, Vector)> {
         let body = self.neck_hinge.as_ref().map_or(self.body, |h| h.body);
@@ -660,11 +670,7 @@ pub fn add_banana(physics: &mut PhysicsWorld, shape: &BananaShape, pose: Pose) -
             .angular_damping(2.0)
             .linear_damping(1.0),
     );
-    let held = InteractionGroups::new(
-        groups::HELD_LEFT,
-        groups::TABLE | groups::OBJECT | groups::LINKS_RIGHT | groups::FINGERS_RIGHT,
-        InteractionTestMode::And,
-    );
+    let held = groups::HELD_BANANA;
     let peel = Material {
         rgb: shape.rgb,
         pattern: Pattern::Spots {

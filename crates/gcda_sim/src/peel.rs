@@ -136,6 +136,23 @@ pub struct StripSpec {
     pub strength: TearStrength,
 }
 
+impl StripSpec {
+    /// A strip of four segments on the banana, not opened (PeelNeck's start state and the
+    /// consecutive run's peel model).
+    pub fn closed(id: StripId, azimuth_rad: f32, width_m: f32, strength: TearStrength) -> Self {
+        Self {
+            id,
+            azimuth_rad,
+            width_m,
+            segments: 4,
+            opened: false,
+            flap_angle_rad: 0.0,
+            present: true,
+            strength,
+        }
+    }
+}
+
 /// One segment of a strip.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StripSegment {
@@ -313,11 +330,7 @@ pub fn add_strip(
     let s_bot = STRIP_BOTTOM_FRAC * shape.length_m;
     let seg_len = (s_top - s_bot) / n as f32;
     let half = [0.5 * spec.width_m, STRIP_HALF_THICKNESS_M, 0.5 * seg_len];
-    let groups_strip = InteractionGroups::new(
-        groups::HELD_LEFT,
-        groups::TABLE | groups::OBJECT | groups::LINKS_RIGHT | groups::FINGERS_RIGHT,
-        InteractionTestMode::And,
-    );
+    let groups_strip = groups::HELD_BANANA;
     let peel = Material {
         rgb: shape.rgb,
         pattern: crate::render::Pattern::Spots {

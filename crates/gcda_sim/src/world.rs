@@ -46,6 +46,15 @@ pub mod groups {
     pub const FINGERS_RIGHT: Group = Group::GROUP_6;
     /// An object held by the left hand (the banana): ignores the left arm.
     pub const HELD_LEFT: Group = Group::GROUP_7;
+
+    /// The collision groups of the banana (and its peel strips) held in the left hand: touched by
+    /// the table, free objects, the right arm and the right fingers, not by the left arm or
+    /// fingers (the grip joint holds it).
+    pub const HELD_BANANA: rapier3d::prelude::InteractionGroups = rapier3d::prelude::InteractionGroups::new(
+        HELD_LEFT,
+        TABLE.union(OBJECT).union(LINKS_RIGHT).union(FINGERS_RIGHT),
+        rapier3d::prelude::InteractionTestMode::And,
+    );
 }
 
 /// Where the arms and the camera are.

@@ -141,19 +141,15 @@ mod tests {
     use super::*;
     use SubtaskId::*;
 
+    /// The banana's scored subtasks (Table I without Push*) with these scores, in order.
     fn trial(scores: [f32; 9]) -> Vec<(SubtaskId, f32)> {
-        let subs = [
-            GraspBanana,
-            PickUp,
-            GraspNeck,
-            PeelNeck,
-            ReachRight,
-            PeelRight,
-            Reposition,
-            ReachLeft,
-            PeelLeft,
-        ];
-        subs.into_iter().zip(scores).collect()
+        let subs = TaskId::Banana
+            .spec()
+            .subtasks
+            .iter()
+            .copied()
+            .filter(|s| *s != Push);
+        subs.zip(scores).collect()
     }
 
     #[test]

@@ -357,13 +357,7 @@ impl super::Expert for PickUpExpert {
             .scene
             .banana
             .as_ref()
-            .and_then(|b| {
-                let body = world.physics.bodies.get(b.body)?;
-                Some(
-                    body.position()
-                        .transform_point(b.shape.axis_at(0.5 * b.shape.length_m).0),
-                )
-            })
+            .and_then(|b| b.middle_in_world(&world.physics))
             .unwrap_or(Vector::ZERO);
         let k = self.k;
         self.k += 1;
@@ -404,7 +398,10 @@ fn upright_roll(world: &World) -> f32 {
         return 0.0;
     };
     let tool = world.tool_iso(ArmSide::Left);
-    let grip = tool.translation - (tool.rotation * Vector::Z) * 0.015;
+    let grip = Vector::from_array(gcda_types::push::grip_point(
+        &world.tool_pose(ArmSide::Left),
+        super::neck_tasks::PUSH_GRIP_DEPTH_M,
+    ));
     let chord = body.position().transform_point(banana.neck_base_local()) - grip;
     let c = tool.rotation.inverse() * chord;
     if c.x.abs() + c.y.abs() < 1e-4 {

@@ -124,8 +124,10 @@ fn loosen_grip(world: &mut World, banana_body: RigidBodyHandle) {
     let Some((hand, banana)) = hand_and_banana(world, banana_body) else {
         return;
     };
-    let tool = world.tool_iso(ArmSide::Left);
-    let grip = tool.translation - (tool.rotation * Vector::Z) * neck_tasks::PUSH_GRIP_DEPTH_M;
+    let grip = Vector::from_array(gcda_types::push::grip_point(
+        &world.tool_pose(ArmSide::Left),
+        neck_tasks::PUSH_GRIP_DEPTH_M,
+    ));
     let mut joint = SphericalJointBuilder::new()
         .local_anchor1(hand.inverse_transform_point(grip))
         .local_anchor2(banana.inverse_transform_point(grip))
@@ -146,11 +148,7 @@ fn hold_groups(world: &mut World) {
     let Some(banana) = world.scene.banana.as_ref() else {
         return;
     };
-    let held = InteractionGroups::new(
-        groups::HELD_LEFT,
-        groups::TABLE | groups::OBJECT | groups::LINKS_RIGHT | groups::FINGERS_RIGHT,
-        InteractionTestMode::And,
-    );
+    let held = groups::HELD_BANANA;
     let colliders: Vec<ColliderHandle> = banana
         .body_colliders
         .iter()

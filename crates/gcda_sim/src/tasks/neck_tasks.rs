@@ -424,20 +424,10 @@ pub(super) fn attach_peel_model(world: &mut World, rng: &mut ChaCha8Rng) {
     let side = side.signum() * (side.abs() + 0.25 * jitter).clamp(lo, hi);
     let right = neck + side;
     let left = right - side.signum() * std::f32::consts::PI;
-    let spec = |id, azimuth_rad: f32, strength| StripSpec {
-        id,
-        azimuth_rad,
-        width_m: width,
-        segments: 4,
-        opened: false,
-        flap_angle_rad: 0.0,
-        present: true,
-        strength,
-    };
     let specs = [
-        spec(StripId::Neck, neck, strengths[0]),
-        spec(StripId::Right, right, strengths[1]),
-        spec(StripId::Left, left, strengths[2]),
+        StripSpec::closed(StripId::Neck, neck, width, strengths[0]),
+        StripSpec::closed(StripId::Right, right, width, strengths[1]),
+        StripSpec::closed(StripId::Left, left, width, strengths[2]),
     ];
     peel::hinge_neck(&mut world.physics, &mut banana, neck_spec);
     for s in &specs {
@@ -458,15 +448,8 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     let lean = brng.random_range(0.65..0.85) * bend + brng.random_range(-0.1..0.1);
     let yaw = brng.random_range(-0.5..0.5);
     let width = brng.random_range(0.010..0.012);
-    let spec = |id, azimuth_rad: f32, rng: &mut ChaCha8Rng| StripSpec {
-        id,
-        azimuth_rad,
-        width_m: width,
-        segments: 4,
-        opened: false,
-        flap_angle_rad: 0.0,
-        present: true,
-        strength: TearStrength::random(rng),
+    let spec = |id, azimuth_rad: f32, rng: &mut ChaCha8Rng| {
+        StripSpec::closed(id, azimuth_rad, width, TearStrength::random(rng))
     };
     let neck_azimuth = brng.random_range(0.0..0.2);
     let strips = [

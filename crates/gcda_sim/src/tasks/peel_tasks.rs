@@ -507,20 +507,32 @@ fn reach_setup(
         last: hold(&world, ArmSide::Right),
     };
     if case == HardToReachCase::Normal {
-        // Aim 4-7 cm out along the flap, a few millimetres off.
-        let z = flap.rotation * Vector::Z;
-        let aim = reach_tcp(&world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER)
-            + z * rng.random_range(0.04..0.07)
-            + Vector::new(
-                rng.random_range(-0.005..0.005),
-                rng.random_range(-0.005..0.005),
-                rng.random_range(-0.005..0.005),
-            );
-        let goal = Pose::from_parts(aim, flap_rot(id, &flap));
-        expert.approach = random_approach(&mut rng, start, goal, 0.0, REACH_GRIPPER);
+        expert.approach = reach_approach(&world, &mut rng, id, (border, &flap), depth_m);
         expert.phase = Phase::Approach(0);
     }
     Ok((world, expert, case))
+}
+
+/// The normal reach's approach from the right hand's pose: to 4-7 cm out along the flap of strip
+/// `id` (border and flap pose given), a few millimetres off, the gripper opening at once and
+/// pre-shaped on the way.
+fn reach_approach(
+    world: &World,
+    rng: &mut ChaCha8Rng,
+    id: StripId,
+    (border, flap): (Vector, &Pose),
+    depth_m: f32,
+) -> Approach {
+    let z = flap.rotation * Vector::Z;
+    let aim = reach_tcp(world, border, flap, depth_m, CLEAR_M, REACH_GRIPPER)
+        + z * rng.random_range(0.04..0.07)
+        + Vector::new(
+            rng.random_range(-0.005..0.005),
+            rng.random_range(-0.005..0.005),
+            rng.random_range(-0.005..0.005),
+        );
+    let goal = Pose::from_parts(aim, flap_rot(id, flap));
+    random_approach(rng, world.tool_iso(ArmSide::Right), goal, 0.0, REACH_GRIPPER)
 }
 
 /// ReachRight (`id = Right`) or ReachLeft (`id = Left`): see the module doc.
@@ -679,20 +691,7 @@ pub(super) fn setup_peel(id: StripId, seed: u64, cfg: &TaskConfig) -> Result<Tas
         0x9ee1_0417
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ stream);
-    let expert = PeelExpert {
-        strip: id,
-        phase: Phase::Close(0),
-        depth_m: reach.depth_m,
-        out_len_m: rng.random_range(0.03..0.04),
-        out_ticks: rng.random_range(3..5),
-        pull_len_m: rng.random_range(0.08..0.11),
-        pull_out: rng.random_range(0.6..0.9),
-        pull_ticks: rng.random_range(6..9),
-        pull: None,
-        hold_closed: id != StripId::Left,
-        left: reach.left,
-        last: hold(&world, ArmSide::Right),
-    };
+    let expert = peel_expert(&world, &mut rng, id, reach.depth_m, reach.left);
     Ok(TaskSetup {
         look_start_m: world.tool_iso(ArmSide::Right).translation,
         world,
@@ -793,6 +792,24 @@ fn parked_right_hand(rng: &mut ChaCha8Rng) -> ArmState {
     }
 }
 
+/// Reposition's roll of the left hand from `start` to `goal`: min-jerk over 8-12 ticks with a
+/// small via bow, the gripper held at `gripper`.
+fn roll_approach(rng: &mut ChaCha8Rng, start: Pose, goal: Pose, gripper: f32) -> Approach {
+    Approach {
+        start,
+        goal,
+        via_m: Vector::new(
+            rng.random_range(-0.01..0.01),
+            rng.random_range(-0.01..0.01),
+            rng.random_range(0.0..0.02),
+        ),
+        ticks: rng.random_range(8..13),
+        warp: rng.random_range(0.8..1.25),
+        gripper_from: gripper,
+        gripper_to: gripper,
+    }
+}
+
 /// Reposition: the banana upright in the left hand after PeelRight (right strip gone, right hand
 /// parked away as in ReachRight), then the left hand's roll (see the module doc and `Repose`).
 pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
@@ -805,19 +822,7 @@ pub(super) fn setup_reposition(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup,
     world.step_tick(&Bimanual::new(left0, right))?;
     let start = world.tool_iso(ArmSide::Left);
     let goal = pose_to_iso(&bstart.left_at(Stage::LeftPeel).pose);
-    let approach = Approach {
-        start,
-        goal,
-        via_m: Vector::new(
-            rng.random_range(-0.01..0.01),
-            rng.random_range(-0.01..0.01),
-            rng.random_range(0.0..0.02),
-        ),
-        ticks: rng.random_range(8..13),
-        warp: rng.random_range(0.8..1.25),
-        gripper_from: left0.gripper,
-        gripper_to: left0.gripper,
-    };
+    let approach = roll_approach(&mut rng, start, goal, left0.gripper);
     let expert = RepositionExpert {
         k: 0,
         approach,
@@ -846,17 +851,7 @@ pub(super) fn reach_expert_from(
 ) -> Option<Box<dyn super::Expert>> {
     let (border, flap) = strip_of(world, id)?.border_in_world(&world.physics)?;
     let depth_m = rng.random_range(0.005..0.007);
-    let start = world.tool_iso(ArmSide::Right);
-    let z = flap.rotation * Vector::Z;
-    let aim = reach_tcp(world, border, &flap, depth_m, CLEAR_M, REACH_GRIPPER)
-        + z * rng.random_range(0.04..0.07)
-        + Vector::new(
-            rng.random_range(-0.005..0.005),
-            rng.random_range(-0.005..0.005),
-            rng.random_range(-0.005..0.005),
-        );
-    let goal = Pose::from_parts(aim, flap_rot(id, &flap));
-    let approach = random_approach(rng, start, goal, 0.0, REACH_GRIPPER);
+    let approach = reach_approach(world, rng, id, (border, &flap), depth_m);
     Some(Box::new(ReachExpert {
         strip: id,
         phase: Phase::Approach(0),
@@ -868,12 +863,19 @@ pub(super) fn reach_expert_from(
     }))
 }
 
-/// PeelRight's or PeelLeft's expert for the consecutive run, from the world as the reach left it.
-pub(super) fn peel_expert_from(world: &World, id: StripId, rng: &mut ChaCha8Rng) -> Box<dyn super::Expert> {
-    Box::new(PeelExpert {
+/// The peel expert of strip `id` from the world as it is: the pinch `depth_m` below the border,
+/// the pull's lengths and durations drawn from `rng`, the left hand holding at `left`.
+fn peel_expert(
+    world: &World,
+    rng: &mut ChaCha8Rng,
+    id: StripId,
+    depth_m: f32,
+    left: ArmTarget,
+) -> PeelExpert {
+    PeelExpert {
         strip: id,
         phase: Phase::Close(0),
-        depth_m: rng.random_range(0.005..0.007),
+        depth_m,
         out_len_m: rng.random_range(0.03..0.04),
         out_ticks: rng.random_range(3..5),
         pull_len_m: rng.random_range(0.08..0.11),
@@ -881,9 +883,16 @@ pub(super) fn peel_expert_from(world: &World, id: StripId, rng: &mut ChaCha8Rng)
         pull_ticks: rng.random_range(6..9),
         pull: None,
         hold_closed: id != StripId::Left,
-        left: hold(world, ArmSide::Left),
+        left,
         last: hold(world, ArmSide::Right),
-    })
+    }
+}
+
+/// PeelRight's or PeelLeft's expert for the consecutive run, from the world as the reach left it
+/// (the pinch depth drawn as the reach expert draws its own).
+pub(super) fn peel_expert_from(world: &World, id: StripId, rng: &mut ChaCha8Rng) -> Box<dyn super::Expert> {
+    let depth_m = rng.random_range(0.005..0.007);
+    Box::new(peel_expert(world, rng, id, depth_m, hold(world, ArmSide::Left)))
 }
 
 /// Reposition's expert for the consecutive run: the left hand's roll and lift ([`Repose`]) from
@@ -904,32 +913,14 @@ pub(super) fn reposition_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Box
     }
     let left_now = world.state().left;
     let goal = pose_to_iso(&repose.apply(&left_now).pose);
-    let approach = Approach {
-        start,
-        goal,
-        via_m: Vector::new(
-            rng.random_range(-0.01..0.01),
-            rng.random_range(-0.01..0.01),
-            rng.random_range(0.0..0.02),
-        ),
-        ticks: rng.random_range(8..13),
-        warp: rng.random_range(0.8..1.25),
-        gripper_from: left_now.gripper,
-        gripper_to: left_now.gripper,
-    };
+    let approach = roll_approach(rng, start, goal, left_now.gripper);
     // The right hand opens and moves away first, bowing out from the banana.
     let tcp = world.tool_iso(ArmSide::Right);
     let centre = world
         .scene
         .banana
         .as_ref()
-        .and_then(|b| {
-            let body = world.physics.bodies.get(b.body)?;
-            Some(
-                body.position()
-                    .transform_point(b.shape.axis_at(0.5 * b.shape.length_m).0),
-            )
-        })
+        .and_then(|b| b.middle_in_world(&world.physics))
         .unwrap_or(tcp.translation);
     let park = parked_right_hand(rng);
     let mut retreat = random_approach(rng, tcp, pose_to_iso(&park.pose), 0.0, 0.0);
