@@ -111,6 +111,32 @@ fn collect_validate_view_replay_and_resume() {
     assert!(text(&o).contains(&name), "{}", text(&o));
 }
 
+/// Without the `rerun` feature `gcda run --rrd` fails before it loads a model (the run directory
+/// here does not exist), and says how to build with it.
+#[cfg(not(feature = "rerun"))]
+#[test]
+fn rrd_without_the_rerun_feature_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gcda(
+        &[
+            "run",
+            "--task",
+            "pick-coin",
+            "--models",
+            "no-such-run",
+            "--sim",
+            "--rrd",
+            "out.rrd",
+        ],
+        dir.path(),
+    );
+    assert!(!o.status.success());
+    let t = text(&o);
+    assert!(t.contains("out.rrd") && t.contains("--features rerun"), "{t}");
+    assert!(!t.contains("no-such-run"), "the models were loaded first: {t}");
+    assert!(!dir.path().join("out.rrd").exists());
+}
+
 #[test]
 fn missing_dataset_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();

@@ -149,6 +149,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             progress: false,
             trace: None,
             record: Some(&rec),
+            rrd: None,
             max_steps: 40,
             oracle_gaze: false,
             scene: Default::default(),
@@ -188,6 +189,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
                 progress: false,
                 trace: Some(&dir),
                 record: None,
+                rrd: None,
                 max_steps: 12,
                 oracle_gaze,
                 scene: Default::default(),
@@ -213,6 +215,44 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         mean(&learned) > mean(&oracle),
         "learned {learned:?} vs oracle {oracle:?}"
     );
+
+    // `gcda run --rrd` (built with the `rerun` feature): one trial as a Rerun recording, under its
+    // final name only once it is complete, with every tick's two PNG camera images in it.
+    #[cfg(feature = "rerun")]
+    {
+        let rrd = tmp.path().join("rrd").join("coin.rrd");
+        let run = |ticks: usize, provider: &mut TrainedProvider| {
+            closed_loop_trials(
+                TaskId::PickCoin,
+                provider,
+                &TrialOptions {
+                    preset: VisionPreset::SIM,
+                    seed: 5,
+                    trials: 1,
+                    progress: false,
+                    trace: None,
+                    record: None,
+                    rrd: Some(&rrd),
+                    max_steps: ticks,
+                    oracle_gaze: false,
+                    scene: Default::default(),
+                },
+            )
+            .unwrap();
+            std::fs::read(&rrd).unwrap()
+        };
+        let short = run(2, &mut provider);
+        let long = run(8, &mut provider);
+        assert!(!tmp.path().join("rrd").join("coin.rrd.partial").exists());
+        assert_eq!(&long[..4], b"RRF2", "Rerun's file header");
+        // Six more ticks of two 512x288 PNG images (tens of kB each).
+        assert!(
+            long.len() > short.len() + 6 * 2 * 10_000,
+            "{} vs {} bytes",
+            long.len(),
+            short.len()
+        );
+    }
 }
 
 fn command_values(c: &Command) -> Vec<f32> {

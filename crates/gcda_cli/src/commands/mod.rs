@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod oracle;
 pub mod quickstart;
 pub mod rollout;
+pub mod rrd;
 pub mod run;
 pub mod serve;
 pub mod sim;

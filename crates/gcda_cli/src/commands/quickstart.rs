@@ -156,6 +156,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             progress: true,
             trace: Some(&traces),
             record: None,
+            rrd: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
             scene: Default::default(),

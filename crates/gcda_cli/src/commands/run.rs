@@ -3,6 +3,7 @@
 
 use super::oracle::{GazeSlot, OracleGazeProvider};
 use super::rollout::rollout_episodes;
+use super::rrd::{RrdWriter, TrialLog};
 use super::trace_plot::{TracePoint, write_trace_svg};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -57,6 +58,12 @@ pub struct RunArgs {
     /// `gcda dataset view` or compare with the demonstrations. Appends to an existing recording.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Write the trials as a Rerun recording here (`rerun FILE` opens it): both camera images with
+    /// the predicted gaze, the target and the foveated window, the fovea, the hands, the predicted
+    /// goal and plans in 3D, the ATC's action type and latch, safety events. Needs a build with
+    /// the `rerun` feature (`cargo build --release -p gcda_cli --features rerun`).
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
     /// Give up on a subtask after this many ticks (5 Hz).
     #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps)]
     pub max_steps: usize,
@@ -86,6 +93,8 @@ pub struct TrialOptions<'a> {
     pub trace: Option<&'a std::path::Path>,
     /// Dataset directory to record the rollouts into.
     pub record: Option<&'a std::path::Path>,
+    /// Rerun recording to write ([`super::rrd`]).
+    pub rrd: Option<&'a std::path::Path>,
     /// Ticks after which a subtask times out.
     pub max_steps: usize,
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
@@ -139,7 +148,7 @@ struct Shared {
 }
 
 /// What the trace keeps of one observation.
-type Seen = (
+pub type Seen = (
     gcda_types::BimanualState,
     Option<[f32; 3]>,
     Option<gcda_types::Gaze>,
@@ -192,10 +201,12 @@ pub fn closed_loop_trials(
         progress,
         trace,
         record,
+        rrd,
         max_steps,
         oracle_gaze,
         scene,
     } = *options;
+    let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
     let mut writer = match record {
         Some(dir) => Some(
             DatasetWriter::create_or_append(
@@ -249,7 +260,7 @@ pub fn closed_loop_trials(
         });
         let mut robot = Shared {
             sim: Rc::clone(&sim),
-            log: writer.is_some().then(Vec::new),
+            log: (writer.is_some() || rrd.is_some()).then(Vec::new),
             seen: Vec::new(),
             oracle,
         };
@@ -291,7 +302,8 @@ pub fn closed_loop_trials(
         if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == learned {
             successes += 1;
         }
-        if let (Some(writer), Some(log)) = (writer.as_mut(), robot.log.take()) {
+        let log = robot.log.take().unwrap_or_default();
+        if let Some(writer) = writer.as_mut() {
             // The state after the last command: the goal frame of the last subtask.
             let after = sim.borrow_mut().observe().ok();
             for ep in rollout_episodes(task, &preset, s, &log, &run.ticks, after.as_ref()) {
@@ -299,6 +311,16 @@ pub fn closed_loop_trials(
                     .append_episode(&ep)
                     .with_context(|| format!("recording trial {i} (seed {s})"))?;
             }
+        }
+        if let Some(rrd) = rrd.as_mut() {
+            rrd.trial(&TrialLog {
+                trial: i,
+                seed: s,
+                observations: &log,
+                seen: &robot.seen,
+                ticks: &run.ticks,
+            })
+            .with_context(|| format!("logging trial {i} (seed {s}) to the Rerun recording"))?;
         }
         let points = trace_points(&robot.seen, &run.ticks);
         let errors: Vec<f32> = points.iter().filter_map(|p| p.gaze_error_px).collect();
@@ -337,6 +359,9 @@ pub fn closed_loop_trials(
     bar.finish_and_clear();
     if let Some(w) = writer {
         w.finish().context("finishing the rollout recording")?;
+    }
+    if let Some(r) = rrd {
+        r.finish()?;
     }
     Ok(out)
 }
@@ -444,6 +469,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     if !args.sim {
         bail!("`gcda run` drives the built-in simulator (--sim); a real robot connects to `gcda serve`");
     }
+    if let Some(path) = &args.rrd {
+        super::rrd::check_available(path)?;
+    }
     let device = gcda_nn::cpu_device();
     let mut provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
     let trials = closed_loop_trials(
@@ -456,6 +484,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             progress: true,
             trace: args.trace.as_deref(),
             record: args.record.as_deref(),
+            rrd: args.rrd.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
             scene: args.scene,
@@ -504,6 +533,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             "rollouts recorded in {} (`gcda dataset view {}`)",
             dir.display(),
             dir.display()
+        );
+    }
+    if let Some(path) = &args.rrd {
+        println!(
+            "Rerun recording written to {} (`rerun {}`)",
+            path.display(),
+            path.display()
         );
     }
     if let Some(path) = &args.json {
