@@ -59,6 +59,8 @@ pub struct EpisodeOutcome {
     pub episode: Episode,
     /// The appendix score of the final world state.
     pub score: f32,
+    /// Ticks the robot refused (over the joint speed limit or out of reach): it held instead.
+    pub refused_ticks: usize,
 }
 
 /// Summary of a collection.
@@ -70,6 +72,8 @@ pub struct CollectReport {
     pub frames: usize,
     /// Score per episode, in order.
     pub scores: Vec<f32>,
+    /// Ticks the robot refused over all episodes (it held instead; [`EpisodeOutcome::refused_ticks`]).
+    pub refused_ticks: usize,
 }
 
 impl CollectReport {
@@ -157,6 +161,7 @@ pub fn run_episode(
     let mut eye = EyeTracker::new(cfg.eye, seed ^ 0xe7e_7ac4);
     let mut frames: Vec<Frame> = Vec::new();
     let mut flags = Vec::new();
+    let mut refused_ticks = 0;
     let world = &mut setup.world;
     for t in 0..=cfg.task.max_ticks {
         // The effective end-effector: a fingertip (Reach*'s upper / lower finger) or the TCP.
@@ -204,7 +209,10 @@ pub fn run_episode(
                 max_ticks: cfg.task.max_ticks,
             });
         }
-        world.step_tick(&cmd.targets)?;
+        // A refused tick is recorded as it happened: the robot held, the action is ~0.
+        if tasks::step_or_hold(world, &cmd.targets)? {
+            refused_ticks += 1;
+        }
     }
     for t in 0..frames.len().saturating_sub(1) {
         frames[t].action = Action::between(&frames[t].state, &frames[t + 1].state);
@@ -226,6 +234,7 @@ pub fn run_episode(
     Ok(EpisodeOutcome {
         episode: Episode { meta, frames },
         score,
+        refused_ticks,
     })
 }
 
@@ -328,6 +337,7 @@ where
         episodes: 0,
         frames: 0,
         scores: Vec::with_capacity(range.len()),
+        refused_ticks: 0,
     };
     let mut start = range.start;
     while start < n {
@@ -341,6 +351,7 @@ where
             report.episodes += 1;
             report.frames += out.episode.frames.len();
             report.scores.push(out.score);
+            report.refused_ticks += out.refused_ticks;
             sink(out.episode).map_err(|e| SimError::Sink {
                 episode: start + k,
                 source: Box::new(e),

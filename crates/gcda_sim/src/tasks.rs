@@ -236,8 +236,8 @@ pub(crate) fn step_limited(
     for _ in 0..max_ticks.max(1) {
         let mut t = *targets;
         let shortened = limit_command(world, &mut t);
-        world.step_tick(&t)?;
-        if !shortened {
+        let refused = step_or_hold(world, &t)?;
+        if !shortened && !refused {
             break;
         }
     }
@@ -439,6 +439,22 @@ fn hold(world: &World, side: ArmSide) -> ArmTarget {
     ArmTarget {
         pose: world.tool_pose(side),
         gripper: world.state().get(side).gripper,
+    }
+}
+
+/// Steps the world one tick towards `targets`; when the robot refuses them (a joint would turn
+/// faster than its speed limit, or the pose is out of reach) both arms hold instead, as a real
+/// arm's controller stays put, and the expert's next command starts from there. Returns whether
+/// the tick was refused; other errors pass through.
+pub(crate) fn step_or_hold(world: &mut World, targets: &Bimanual<ArmTarget>) -> Result<bool, SimError> {
+    match world.step_tick(targets) {
+        Ok(()) => Ok(false),
+        Err(SimError::Unreachable { .. } | SimError::TooFast { .. }) => {
+            let hold = Bimanual::new(hold(world, ArmSide::Left), hold(world, ArmSide::Right));
+            world.step_tick(&hold)?;
+            Ok(true)
+        }
+        Err(e) => Err(e),
     }
 }
 

@@ -420,3 +420,38 @@ fn episodes_can_share_one_banana() {
     let rb = b.world.tool_iso(ArmSide::Right).translation;
     assert!((ra - rb).length() > 1e-3, "different hand starts");
 }
+
+/// A tick the robot refuses (here PeelRight's elbow would turn 0.642 rad, over the UR5's 0.628 rad
+/// per tick: episode 37 of collection seed 11) is held and recorded, and the demonstration goes
+/// on: it used to abort the whole `gcda sim collect` run, and a resumed run stopped at the same
+/// episode again.
+#[test]
+fn a_refused_tick_is_held_and_the_demonstration_goes_on() {
+    let out = run_episode(
+        TaskId::Banana,
+        SubtaskId::PeelRight,
+        episode_seed(11, 37),
+        &no_images(),
+    )
+    .unwrap();
+    assert_eq!(out.refused_ticks, 1);
+    assert!(out.score > 0.5, "score {}", out.score);
+    assert_eq!(out.episode.meta.goal_frame, out.episode.frames.len() - 1);
+}
+
+/// The same while a start state is built: PeelLeft's start replays the ReachLeft demonstration of
+/// its seed unrecorded, and episode 12 of seed 11 has, in its reach, a refused tick (the wrist would
+/// turn 3.04 rad), which used to fail the PeelLeft episode's setup and abort its collection.
+#[test]
+fn a_refused_tick_while_building_a_start_state_holds_too() {
+    // The episode is recorded (the peel itself fails from that start: score 0, kept as any failed
+    // demonstration is, with its score).
+    let out = run_episode(
+        TaskId::Banana,
+        SubtaskId::PeelLeft,
+        episode_seed(11, 12),
+        &no_images(),
+    )
+    .unwrap();
+    assert!(out.episode.frames.len() > 1);
+}

@@ -69,10 +69,11 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         true,
     )?;
     println!(
-        "      {} episodes, expert success {:.0}%, mean score {:.3}",
+        "      {} episodes, expert success {:.0}%, mean score {:.3}{}",
         c.total,
         100.0 * c.success_rate(),
-        c.mean_score()
+        c.mean_score(),
+        c.refused_text()
     );
 
     println!("[2/6] validating the dataset");

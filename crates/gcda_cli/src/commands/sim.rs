@@ -242,12 +242,13 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             cfg.task.distractors = *distractors;
             let report = collect(*task, *subtask, *episodes, *seed, &cfg, out, true)?;
             println!(
-                "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}",
+                "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}{}",
                 out.display(),
                 report.total,
                 report.new,
                 100.0 * report.success_rate(),
-                report.mean_score()
+                report.mean_score(),
+                report.refused_text()
             );
             Ok(ExitCode::SUCCESS)
         }
@@ -293,6 +294,9 @@ pub struct CollectSummary {
     pub new: usize,
     /// Expert scores of the new episodes.
     pub scores: Vec<f32>,
+    /// Ticks of the new episodes the robot refused (over the joint speed limit or out of reach;
+    /// it held instead).
+    pub refused_ticks: usize,
 }
 
 impl CollectSummary {
@@ -309,6 +313,15 @@ impl CollectSummary {
             return 0.0;
         }
         self.scores.iter().sum::<f32>() / self.scores.len() as f32
+    }
+    /// `", N ticks refused (the robot held)"`, or nothing when none was.
+    pub fn refused_text(&self) -> String {
+        if self.refused_ticks == 0 {
+            return String::new();
+        }
+        let n = self.refused_ticks;
+        let s = if n == 1 { "" } else { "s" };
+        format!(", {n} tick{s} refused by the joint speed limit or reach (the robot held)")
     }
 }
 
@@ -335,6 +348,7 @@ pub fn collect(
             total: done,
             new: 0,
             scores: vec![],
+            refused_ticks: 0,
         });
     }
     let bar = if progress {
@@ -361,6 +375,7 @@ pub fn collect(
         total: summary.total_episodes as usize,
         new: report.episodes,
         scores: report.scores,
+        refused_ticks: report.refused_ticks,
     })
 }
 

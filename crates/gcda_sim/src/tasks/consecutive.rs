@@ -47,7 +47,7 @@ use super::{Expert, TaskConfig, banana_tasks, neck_tasks, peel_tasks};
 use crate::error::SimError;
 use crate::peel::{self, StripId};
 use crate::world::{World, groups};
-use gcda_types::{ArmSide, Bimanual, SubtaskId, TaskId};
+use gcda_types::{ArmSide, SubtaskId, TaskId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
@@ -293,17 +293,8 @@ pub fn run_experts(
             if cmd.done {
                 break;
             }
-            match world.step_tick(&cmd.targets) {
-                Ok(()) => {}
-                Err(SimError::Unreachable { .. } | SimError::TooFast { .. }) => {
-                    refused += 1;
-                    let hold = Bimanual::new(
-                        super::hold(&world, ArmSide::Left),
-                        super::hold(&world, ArmSide::Right),
-                    );
-                    world.step_tick(&hold)?;
-                }
-                Err(e) => return Err(e),
+            if super::step_or_hold(&mut world, &cmd.targets)? {
+                refused += 1;
             }
             ticks += 1;
         }

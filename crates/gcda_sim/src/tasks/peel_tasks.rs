@@ -683,7 +683,8 @@ pub(super) fn setup_peel(id: StripId, seed: u64, cfg: &TaskConfig) -> Result<Tas
             break;
         }
         super::limit_command(&world, &mut cmd.targets);
-        world.step_tick(&cmd.targets)?;
+        // As the recorded reach of this seed does (`collect::run_episode`): a refused tick holds.
+        super::step_or_hold(&mut world, &cmd.targets)?;
     }
     let stream = if id == StripId::Left {
         0x9ee1_1ef7
