@@ -124,6 +124,7 @@ pub fn train_step_timings(preset: Preset, steps: usize) -> Result<Vec<StepTiming
         let job = LocalJob {
             cfg,
             norms: Arc::clone(&norms),
+            arm: gcda_types::ArmSide::Right,
         };
         out.push(time_job(&job, &batch, steps, "local_action")?);
     }
@@ -133,6 +134,7 @@ pub fn train_step_timings(preset: Preset, steps: usize) -> Result<Vec<StepTiming
         cfg,
         image: crate::batch::ImageSource::Fovea,
         norms,
+        arm: gcda_types::ArmSide::Right,
     };
     out.push(time_job(&job, &batch, steps, "global_action")?);
     Ok(out)

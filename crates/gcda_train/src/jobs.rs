@@ -12,6 +12,7 @@ use gcda_policy::gaze::{GazePredictor, GazePredictorConfig};
 use gcda_policy::global::{GlobalActionConfig, GlobalActionNet, GlobalOutputKind};
 use gcda_policy::local::{LocalActionConfig, LocalActionNet};
 use gcda_policy::loss::{GlobalTargets, cross_entropy, global_loss, local_loss};
+use gcda_types::ArmSide;
 use serde::Serialize;
 use std::path::Path;
 
@@ -105,14 +106,19 @@ impl Mean {
     }
 }
 
-/// Euclidean error in mm of the right arm's xyz (state columns 10..13) between normalised rows.
-fn right_xyz_mm(
+/// Euclidean error in mm of `arm`'s xyz between normalised rows of `d` columns: a 20-d state
+/// (left arm 0..10, right 10..20) or a 14-d action (left 0..7, right 7..14); xyz come first.
+fn arm_xyz_mm(
     pred: &[f32],
     target: &[f32],
     norm: &gcda_nn::norm::Normalizer,
     d: usize,
-    at: usize,
+    arm: ArmSide,
 ) -> Result<Vec<f64>> {
+    let at = match arm {
+        ArmSide::Left => 0,
+        ArmSide::Right => d / 2,
+    };
     pred.chunks(d)
         .zip(target.chunks(d))
         .map(|(p, t)| {
@@ -201,6 +207,9 @@ pub struct GlobalJob {
     pub image: ImageSource,
     /// Normalisation (for mm metrics).
     pub norms: std::sync::Arc<Normalizers>,
+    /// The arm whose errors the mm metrics report: the subtask's acting arm (Table I's effective
+    /// arm; the right arm where it names none).
+    pub arm: ArmSide,
 }
 
 impl GlobalJob {
@@ -260,7 +269,7 @@ impl Job for GlobalJob {
             let out = self.forward(model, b, device, false)?;
             if let Some(goal) = out.goal {
                 let g = to_vec("goal", goal).map_err(nn)?;
-                for e in right_xyz_mm(&g, &b.goal, &self.norms.state, 20, 10)? {
+                for e in arm_xyz_mm(&g, &b.goal, &self.norms.state, 20, self.arm)? {
                     m.add("goal_error_mm", e, 1.0);
                 }
             }
@@ -279,7 +288,7 @@ impl Job for GlobalJob {
                 .filter(|_| self.cfg.output == GlobalOutputKind::Reactive)
             {
                 let a = to_vec("action", action).map_err(nn)?;
-                for e in right_xyz_mm(&a, &b.action, &self.norms.action, 14, 7)? {
+                for e in arm_xyz_mm(&a, &b.action, &self.norms.action, 14, self.arm)? {
                     m.add("action_error_mm", e, 1.0);
                 }
             }
@@ -296,6 +305,9 @@ pub struct LocalJob {
     pub cfg: LocalActionConfig,
     /// Normalisation (for mm metrics).
     pub norms: std::sync::Arc<Normalizers>,
+    /// The arm whose errors the mm metrics report: the subtask's acting arm (Table I's effective
+    /// arm; the right arm where it names none).
+    pub arm: ArmSide,
 }
 
 impl LocalJob {
@@ -348,12 +360,12 @@ impl Job for LocalJob {
                 m.add(name, scalar(p)?, w);
             }
             let a = to_vec("action", out.action).map_err(nn)?;
-            for e in right_xyz_mm(&a, &b.action, &self.norms.action, 14, 7)? {
+            for e in arm_xyz_mm(&a, &b.action, &self.norms.action, 14, self.arm)? {
                 m.add("action_error_mm", e, 1.0);
             }
             if let Some(g) = out.relative_goal {
                 let g = to_vec("relative goal", g).map_err(nn)?;
-                for e in right_xyz_mm(&g, &b.relative_goal, &self.norms.relative_goal, 20, 10)? {
+                for e in arm_xyz_mm(&g, &b.relative_goal, &self.norms.relative_goal, 20, self.arm)? {
                     m.add("goal_error_mm", e, 1.0);
                 }
             }

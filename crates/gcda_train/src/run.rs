@@ -406,6 +406,7 @@ fn check_wh(what: &str, config: [usize; 2], data: [usize; 2], adopt: bool) -> Re
 /// written as `summary.json` and `summary.md`).
 pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     let spec = opts.subtask.spec();
+    let arm = spec.effective_arm.unwrap_or(gcda_types::ArmSide::Right);
     if !opts.task.spec().subtasks.contains(&opts.subtask) {
         return Err(config_error(
             "subtask",
@@ -630,6 +631,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
                 cfg,
                 image,
                 norms: Arc::clone(&norms),
+                arm,
             }),
             image,
             train,
@@ -664,6 +666,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
                         plan: Plan::Local(LocalJob {
                             cfg,
                             norms: Arc::clone(&norms),
+                            arm,
                         }),
                         image: ImageSource::Fovea,
                         train,
@@ -684,6 +687,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
                             cfg,
                             image: ImageSource::Fovea,
                             norms: Arc::clone(&norms),
+                            arm,
                         }),
                         image: ImageSource::Fovea,
                         train,
