@@ -143,16 +143,10 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         TaskId::PickCoin,
         &mut provider,
         &TrialOptions {
-            preset: VisionPreset::SIM,
-            seed: 5,
             trials: 2,
-            progress: false,
-            trace: None,
             record: Some(&rec),
-            rrd: None,
             max_steps: 40,
-            oracle_gaze: false,
-            scene: Default::default(),
+            ..coin_trials()
         },
     )
     .unwrap();
@@ -183,16 +177,10 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             TaskId::PickCoin,
             provider,
             &TrialOptions {
-                preset: VisionPreset::SIM,
-                seed: 5,
-                trials: 1,
-                progress: false,
                 trace: Some(&dir),
-                record: None,
-                rrd: None,
                 max_steps: 12,
                 oracle_gaze,
-                scene: Default::default(),
+                ..coin_trials()
             },
         )
         .unwrap();
@@ -226,16 +214,9 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
                 TaskId::PickCoin,
                 provider,
                 &TrialOptions {
-                    preset: VisionPreset::SIM,
-                    seed: 5,
-                    trials: 1,
-                    progress: false,
-                    trace: None,
-                    record: None,
                     rrd: Some(&rrd),
                     max_steps: ticks,
-                    oracle_gaze: false,
-                    scene: Default::default(),
+                    ..coin_trials()
                 },
             )
             .unwrap();
@@ -252,6 +233,22 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             long.len(),
             short.len()
         );
+    }
+}
+
+/// One PickCoin trial of seed 5 on the sim preset, writing nothing; each use sets what it checks.
+fn coin_trials<'a>() -> TrialOptions<'a> {
+    TrialOptions {
+        preset: VisionPreset::SIM,
+        seed: 5,
+        trials: 1,
+        progress: false,
+        trace: None,
+        record: None,
+        rrd: None,
+        max_steps: 12,
+        oracle_gaze: false,
+        scene: Default::default(),
     }
 }
 

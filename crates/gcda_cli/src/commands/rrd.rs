@@ -146,6 +146,25 @@ mod imp {
         s.pose.position_m
     }
 
+    /// A point per eye, `camera/{left,right}/{what}`, at the stereo image coordinates of `g`.
+    fn stereo_points(
+        rec: &RecordingStream,
+        what: &str,
+        g: &gcda_types::Gaze,
+        color: Color,
+        radius: f32,
+    ) -> anyhow::Result<()> {
+        for (eye, p) in [("left", g.left_px), ("right", g.right_px)] {
+            rec.log(
+                format!("camera/{eye}/{what}"),
+                &Points2D::new([(p[0], p[1])])
+                    .with_colors([color])
+                    .with_radii([radius]),
+            )?;
+        }
+        Ok(())
+    }
+
     impl Writer {
         pub fn create(path: &Path, preset: VisionPreset) -> anyhow::Result<Self> {
             if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -192,13 +211,8 @@ mod imp {
                 rec.log("camera/right", &png(&obs.raw_images.right)?)?;
                 let report = tick.report.as_ref();
                 if let Some(gaze) = report.and_then(|r| r.gaze) {
+                    stereo_points(rec, "gaze", &gaze, red(), 3.0)?;
                     for (eye, p) in [("left", gaze.left_px), ("right", gaze.right_px)] {
-                        rec.log(
-                            format!("camera/{eye}/gaze"),
-                            &Points2D::new([(p[0], p[1])])
-                                .with_colors([red()])
-                                .with_radii([3.0]),
-                        )?;
                         let [x0, y0] = preset.fovea_origin_px(p);
                         rec.log(
                             format!("camera/{eye}/fovea"),
@@ -212,14 +226,7 @@ mod imp {
                 }
                 if let Some((_, target, target_gaze)) = log.seen.get(i) {
                     if let Some(g) = target_gaze {
-                        for (eye, p) in [("left", g.left_px), ("right", g.right_px)] {
-                            rec.log(
-                                format!("camera/{eye}/target"),
-                                &Points2D::new([(p[0], p[1])])
-                                    .with_colors([green()])
-                                    .with_radii([2.0]),
-                            )?;
-                        }
+                        stereo_points(rec, "target", g, green(), 2.0)?;
                     }
                     if let Some(t) = target {
                         rec.log(
