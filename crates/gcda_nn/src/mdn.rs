@@ -266,6 +266,26 @@ impl GaussianMixture {
         max + lc.iter().map(|l| (l - max).exp()).sum::<f64>().ln()
     }
 
+    /// The mixture's mean `Σ_k w_k μ_k`.
+    pub fn mean(&self) -> Vec<f32> {
+        let mut out = vec![0f32; self.dim];
+        for (lw, mu) in self.log_weights.iter().zip(&self.means) {
+            for (o, m) in out.iter_mut().zip(mu) {
+                *o += lw.exp() * m;
+            }
+        }
+        out
+    }
+
+    /// The mean of the heaviest component.
+    pub fn heaviest_mean(&self) -> Vec<f32> {
+        self.log_weights
+            .iter()
+            .zip(&self.means)
+            .max_by(|a, b| a.0.total_cmp(b.0))
+            .map_or_else(|| vec![0.0; self.dim], |(_, m)| m.clone())
+    }
+
     /// The point of highest density: from every mean, `iters` fixed-point steps
     /// `x <- (Σ_k r_k P_k)⁻¹ Σ_k r_k P_k μ_k` (`r_k` the responsibilities at `x`), which climb to a
     /// local maximum; the best of the end points (and of the means) is returned.
@@ -371,6 +391,8 @@ mod tests {
         let gm = mixture_1d(&[0.6, 0.4], &[0.0, 3.0], &[5.0, 0.1]);
         let mode = gm.mode(20);
         assert!((mode[0] - 3.0).abs() < 0.01, "{mode:?}");
+        assert!((gm.mean()[0] - 1.2).abs() < 1e-5, "{:?}", gm.mean());
+        assert_eq!(gm.heaviest_mean(), vec![0.0]);
         // Two overlapping equal components: the mode is between them, not at a mean.
         let gm = mixture_1d(&[0.5, 0.5], &[-0.5, 0.5], &[1.0, 1.0]);
         let mode = gm.mode(100);

@@ -3,8 +3,20 @@
 //! Gaussians over `[x_l, y_l, x_r, y_r]`, trained with the NLL of eq. 1. At run time the gaze is
 //! the mode of the mixture.
 //!
-//! Coordinates are normalised inside the network (`x_n = 2 x / W_raw - 1`, `y_n = 2 y / H_raw - 1`)
-//! and in raw-image pixels outside ([`GazePredictor::predict_px`], [`GazePredictor::loss_px`]).
+//! Outside the network gaze is in raw-image pixels ([`GazePredictor::predict_px`],
+//! [`GazePredictor::loss_px`]). Inside, the mixture is fitted to the **whitened** gaze
+//! `z = L⁻¹ (x - m)` ([`GazeWhitening`]: `m`, `L L^T` the mean and covariance of the training
+//! split's recorded gaze). An invertible affine map changes the likelihood of eq. 1 by a constant
+//! and maps modes to modes, so the objective and the answer are the paper's; what changes is the
+//! conditioning. In pixels the stereo gaze lies on a thin ridge (`y_l - y_r` varies by ~0.4 px, the
+//! position by tens of pixels): the NLL then keeps falling by sharpening the mixture across the
+//! ridge (the log-diagonal clamp allows precisions up to e^16), that direction plausibly dominates
+//! the gradient reaching the shared encoder, and the predictor never localizes its target. On synthetic one-blob images
+//! (`gcda bench gaze-synthetic`, `docs/benchmarks.md`) it stays at the constant predictor's error in
+//! pixel coordinates and comes within 1.3x of the eye tracker's floor in whitened ones, in gcda and
+//! in its PyTorch twin alike.
+//! Configurations without a whitening (checkpoints written before it) use the plain range
+//! normalisation `x_n = 2 x / W_raw - 1`, `y_n = 2 y / H_raw - 1`.
 
 use crate::GAZE_DIM;
 use crate::common::{OptimConfig, check_image, keypoint_encoder};
@@ -36,6 +48,137 @@ pub struct GazePredictorConfig {
     pub optim: OptimConfig,
     /// Parameter-initialisation seed.
     pub seed: u64,
+    /// The target whitening fitted on the training split ([`GazeWhitening::fit`]); `None` is the
+    /// plain range normalisation of checkpoints written before it.
+    #[serde(default)]
+    pub whitening: Option<GazeWhitening>,
+}
+
+/// The affine map between raw-pixel gaze `x` and the whitened coordinates `z = L⁻¹ (x - m)` the
+/// mixture is fitted in (see the module header for why).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GazeWhitening {
+    /// Mean recorded gaze `m` of the training split, raw pixels `[x_l, y_l, x_r, y_r]`.
+    pub mean_px: [f32; GAZE_DIM],
+    /// Lower-triangular Cholesky factor `L` (row-major) of the training split's gaze covariance
+    /// plus `floor_px^2 I`, raw pixels.
+    pub cholesky_px: [f32; GAZE_DIM * GAZE_DIM],
+}
+
+impl GazeWhitening {
+    /// Variance floor added to the covariance's diagonal (`FLOOR_PX^2`): keeps `L` invertible when
+    /// the gaze hardly varies along a direction (a single fixed target, perfectly synchronised
+    /// eyes). Any invertible `L` leaves the objective unchanged; the floor only bounds how far the
+    /// thinnest direction is stretched.
+    pub const FLOOR_PX: f32 = 0.5;
+
+    /// Fits the whitening to gazes in raw pixels; `None` without at least two samples or with a
+    /// non-finite one.
+    pub fn fit(gazes: &[[f32; GAZE_DIM]]) -> Option<Self> {
+        const D: usize = GAZE_DIM;
+        if gazes.len() < 2 || gazes.iter().flatten().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let n = gazes.len() as f64;
+        let mut mean = [0f64; D];
+        for g in gazes {
+            for (m, v) in mean.iter_mut().zip(g) {
+                *m += f64::from(*v) / n;
+            }
+        }
+        let mut cov = [0f64; D * D];
+        for g in gazes {
+            for i in 0..D {
+                for j in 0..D {
+                    cov[i * D + j] += (f64::from(g[i]) - mean[i]) * (f64::from(g[j]) - mean[j]) / (n - 1.0);
+                }
+            }
+        }
+        for i in 0..D {
+            cov[i * D + i] += f64::from(Self::FLOOR_PX).powi(2);
+        }
+        let mut l = [0f64; D * D];
+        for i in 0..D {
+            for j in 0..=i {
+                let s: f64 = (0..j).map(|k| l[i * D + k] * l[j * D + k]).sum();
+                if i == j {
+                    let d = cov[i * D + i] - s;
+                    if d <= 0.0 {
+                        return None;
+                    }
+                    l[i * D + i] = d.sqrt();
+                } else {
+                    l[i * D + j] = (cov[i * D + j] - s) / l[j * D + j];
+                }
+            }
+        }
+        Some(Self {
+            mean_px: mean.map(|v| v as f32),
+            cholesky_px: l.map(|v| v as f32),
+        })
+    }
+
+    /// Rejects a non-finite mean or a factor that is not lower-triangular with a diagonal of at
+    /// least [`Self::FLOOR_PX`] (what [`Self::fit`] guarantees: the Cholesky factor of `C + f^2 I`
+    /// has every diagonal entry `>= f`).
+    pub fn validate(&self) -> Result<()> {
+        const D: usize = GAZE_DIM;
+        let bad = |reason: String| PolicyError::Config {
+            network: "GazePredictorConfig",
+            field: "whitening",
+            reason,
+        };
+        if self
+            .mean_px
+            .iter()
+            .chain(&self.cholesky_px)
+            .any(|v| !v.is_finite())
+        {
+            return Err(bad("non-finite value".into()));
+        }
+        for i in 0..D {
+            let d = self.cholesky_px[i * D + i];
+            if d < 0.999 * Self::FLOOR_PX {
+                return Err(bad(format!(
+                    "diagonal entry {i} is {d}, expected at least the floor {} px",
+                    Self::FLOOR_PX
+                )));
+            }
+            for j in (i + 1)..D {
+                if self.cholesky_px[i * D + j] != 0.0 {
+                    return Err(bad(format!("entry ({i}, {j}) above the diagonal is not zero")));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `L⁻¹` (lower-triangular, row-major), by forward substitution.
+    pub fn inverse(&self) -> [f32; GAZE_DIM * GAZE_DIM] {
+        const D: usize = GAZE_DIM;
+        let l = self.cholesky_px.map(f64::from);
+        let mut inv = [0f64; D * D];
+        for col in 0..D {
+            for i in col..D {
+                let rhs = if i == col { 1.0 } else { 0.0 };
+                let s: f64 = (col..i).map(|k| l[i * D + k] * inv[k * D + col]).sum();
+                inv[i * D + col] = (rhs - s) / l[i * D + i];
+            }
+        }
+        inv.map(|v| v as f32)
+    }
+
+    /// Raw pixels of a whitened point: `m + L z`.
+    pub fn to_px(&self, z: &[f32]) -> [f32; GAZE_DIM] {
+        const D: usize = GAZE_DIM;
+        let mut x = self.mean_px;
+        for (i, xi) in x.iter_mut().enumerate() {
+            *xi += (0..=i)
+                .map(|k| self.cholesky_px[i * D + k] * z.get(k).copied().unwrap_or(0.0))
+                .sum::<f32>();
+        }
+        x
+    }
 }
 
 impl GazePredictorConfig {
@@ -61,6 +204,7 @@ impl GazePredictorConfig {
             mode_iters: 10,
             optim: OptimConfig::gaze(),
             seed: 0,
+            whitening: None,
         }
     }
 
@@ -74,6 +218,7 @@ impl GazePredictorConfig {
             mode_iters: 20,
             optim: OptimConfig::gaze(),
             seed: 0,
+            whitening: None,
         }
     }
 
@@ -97,6 +242,9 @@ impl GazePredictorConfig {
         }
         crate::common::VisionConfig::Global(self.encoder.clone()).validate("GazePredictorConfig")?;
         self.mdn().validate()?;
+        if let Some(w) = &self.whitening {
+            w.validate()?;
+        }
         Ok(())
     }
 
@@ -110,6 +258,7 @@ impl GazePredictorConfig {
             image_wh: self.image_wh,
             raw_wh: self.raw_wh,
             mode_iters: self.mode_iters,
+            whitening: self.whitening.clone(),
         })
     }
 
@@ -132,6 +281,9 @@ pub struct GazePredictor {
     pub raw_wh: [usize; 2],
     /// Mode-search iterations.
     pub mode_iters: usize,
+    /// Target whitening (`None`: range normalisation); saved in the config, not the weights.
+    #[module(skip)]
+    pub whitening: Option<GazeWhitening>,
 }
 
 impl GazePredictor {
@@ -145,13 +297,28 @@ impl GazePredictor {
         Ok(self.mdn.forward(self.encoder.forward(image)?)?)
     }
 
-    /// Pixel gaze `[b, 4]` to normalised coordinates.
+    /// Pixel gaze `[b, 4]` to the mixture's coordinates (whitened, or range-normalised).
     pub fn normalise_px(&self, gaze_px: Tensor<2>) -> Result<Tensor<2>> {
         gcda_nn::check::check_shape("GazePredictor gaze_px", &gaze_px.dims(), &[None, Some(GAZE_DIM)])?;
+        let device = gaze_px.device();
+        if let Some(w) = &self.whitening {
+            let mean = Tensor::<2>::from_data(TensorData::new(w.mean_px.to_vec(), [1, GAZE_DIM]), &device);
+            // z = L⁻¹ (x - m), as rows: (x - m) L⁻ᵀ.
+            let inv = w.inverse();
+            let mut inv_t = [0f32; GAZE_DIM * GAZE_DIM];
+            for i in 0..GAZE_DIM {
+                for j in 0..GAZE_DIM {
+                    inv_t[j * GAZE_DIM + i] = inv[i * GAZE_DIM + j];
+                }
+            }
+            let inv_t =
+                Tensor::<2>::from_data(TensorData::new(inv_t.to_vec(), [GAZE_DIM, GAZE_DIM]), &device);
+            return Ok((gaze_px - mean).matmul(inv_t));
+        }
         let [w, h] = self.raw_wh.map(|v| v as f32);
         let scale = Tensor::<2>::from_data(
             TensorData::new(vec![2.0 / w, 2.0 / h, 2.0 / w, 2.0 / h], [1, 4]),
-            &gaze_px.device(),
+            &device,
         );
         Ok(gaze_px * scale - 1.0)
     }
@@ -164,28 +331,149 @@ impl GazePredictor {
         Ok(params.nll(self.normalise_px(gaze_px)?)?)
     }
 
+    /// A point of the mixture's coordinates in raw pixels.
+    pub fn to_px(&self, x: &[f32]) -> [f32; GAZE_DIM] {
+        if let Some(w) = &self.whitening {
+            return w.to_px(x);
+        }
+        let [w, h] = self.raw_wh.map(|v| v as f32);
+        let at = |i: usize| x.get(i).copied().unwrap_or(0.0);
+        [
+            (at(0) + 1.0) * w / 2.0,
+            (at(1) + 1.0) * h / 2.0,
+            (at(2) + 1.0) * w / 2.0,
+            (at(3) + 1.0) * h / 2.0,
+        ]
+    }
+
     /// The predicted gaze (mode of the mixture) of each image, in raw pixels.
     ///
     /// # Shapes
     /// - `image`: `[b, 6, h, w]`; returns `b` gazes
     pub fn predict_px(&self, image: Tensor<4>) -> Result<Vec<Gaze>> {
+        self.point_estimates_px(image, GazeEstimate::Mode)
+    }
+
+    /// One point estimate of each image's gaze mixture, in raw pixels.
+    ///
+    /// # Shapes
+    /// - `image`: `[b, 6, h, w]`; returns `b` gazes
+    pub fn point_estimates_px(&self, image: Tensor<4>, estimate: GazeEstimate) -> Result<Vec<Gaze>> {
         let mixtures = self.forward(image)?.to_host()?;
-        let [w, h] = self.raw_wh.map(|v| v as f32);
         mixtures
             .iter()
             .map(|m| {
-                let x = m.mode(self.mode_iters);
-                let px = [
-                    (x[0] + 1.0) * w / 2.0,
-                    (x[1] + 1.0) * h / 2.0,
-                    (x[2] + 1.0) * w / 2.0,
-                    (x[3] + 1.0) * h / 2.0,
-                ];
-                Gaze::decode(&px).map_err(|e| PolicyError::Input {
+                let x = match estimate {
+                    GazeEstimate::Mode => m.mode(self.mode_iters),
+                    GazeEstimate::Mean => m.mean(),
+                    GazeEstimate::HeaviestMean => m.heaviest_mean(),
+                };
+                Gaze::decode(&self.to_px(&x)).map_err(|e| PolicyError::Input {
                     network: "GazePredictor",
                     reason: e.to_string(),
                 })
             })
             .collect()
+    }
+}
+
+/// Which point of the gaze mixture stands for the gaze.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GazeEstimate {
+    /// The point of highest density (what the robot uses).
+    Mode,
+    /// The mixture's mean.
+    Mean,
+    /// The mean of the heaviest component.
+    HeaviestMean,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gcda_nn::check::to_vec;
+
+    /// Stereo gazes on a thin ridge: the position varies by tens of pixels, `y_l - y_r` by 0.3 px.
+    fn ridge(n: usize) -> Vec<[f32; GAZE_DIM]> {
+        (0..n)
+            .map(|i| {
+                let (a, b, c) = ((i * 37 % 101) as f32, (i * 53 % 89) as f32, (i * 11 % 7) as f32);
+                [
+                    200.0 + a,
+                    100.0 + 0.5 * b,
+                    180.0 + a - 0.1 * c,
+                    100.0 + 0.5 * b + 0.05 * c,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn whitening_maps_the_training_gaze_to_unit_covariance_and_back() {
+        let gazes = ridge(500);
+        let w = GazeWhitening::fit(&gazes).unwrap();
+        w.validate().unwrap();
+        let mut cfg = GazePredictorConfig::tiny();
+        cfg.whitening = Some(w.clone());
+        let device = gcda_nn::cpu_device();
+        let net = cfg.init(&device).unwrap();
+        let flat: Vec<f32> = gazes.iter().flatten().copied().collect();
+        let z = net
+            .normalise_px(Tensor::from_data(
+                TensorData::new(flat.clone(), [gazes.len(), GAZE_DIM]),
+                &device,
+            ))
+            .unwrap();
+        let z = to_vec("z", z).unwrap();
+        // Mean 0, and covariance I - f^2 L⁻¹ L⁻ᵀ: unit where the gaze varies far more than the floor
+        // f, shrunk where it does not (x_l - x_r here varies by ~0.2 px).
+        let inv = w.inverse();
+        let f2 = GazeWhitening::FLOOR_PX.powi(2);
+        for i in 0..GAZE_DIM {
+            let mean: f32 = z.chunks(GAZE_DIM).map(|r| r[i]).sum::<f32>() / gazes.len() as f32;
+            assert!(mean.abs() < 1e-3, "mean {i}: {mean}");
+            for j in 0..GAZE_DIM {
+                let c: f32 = z.chunks(GAZE_DIM).map(|r| r[i] * r[j]).sum::<f32>() / (gazes.len() - 1) as f32;
+                let floor: f32 = (0..GAZE_DIM)
+                    .map(|k| inv[i * GAZE_DIM + k] * inv[j * GAZE_DIM + k])
+                    .sum::<f32>()
+                    * f2;
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!(
+                    (c + floor - want).abs() < 1e-2,
+                    "cov ({i}, {j}) = {c}, floor share {floor}"
+                );
+            }
+        }
+        // The two largest directions keep ~unit variance (the floor is small against them).
+        let var0: f32 = z.chunks(GAZE_DIM).map(|r| r[0] * r[0]).sum::<f32>() / (gazes.len() - 1) as f32;
+        assert!((var0 - 1.0).abs() < 0.01, "{var0}");
+        // And back to pixels.
+        for (row, g) in z.chunks(GAZE_DIM).zip(&gazes) {
+            let px = net.to_px(row);
+            for (a, b) in px.iter().zip(g) {
+                assert!((a - b).abs() < 1e-2, "{px:?} vs {g:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn whitening_rejects_what_it_cannot_invert() {
+        assert!(GazeWhitening::fit(&[[1.0; GAZE_DIM]]).is_none());
+        assert!(GazeWhitening::fit(&[[1.0; GAZE_DIM], [f32::NAN; GAZE_DIM]]).is_none());
+        // A constant gaze is invertible thanks to the floor.
+        let w = GazeWhitening::fit(&[[5.0; GAZE_DIM]; 4]).unwrap();
+        assert!((w.cholesky_px[0] - GazeWhitening::FLOOR_PX).abs() < 1e-6);
+        let mut bad = w.clone();
+        bad.cholesky_px[1] = 1.0;
+        assert!(bad.validate().is_err());
+        bad = w;
+        bad.cholesky_px[5] = 0.1;
+        assert!(bad.validate().is_err());
+        // An old config without the field still loads (range normalisation).
+        let mut json = serde_json::to_value(GazePredictorConfig::tiny()).unwrap();
+        json.as_object_mut().unwrap().remove("whitening");
+        let cfg: GazePredictorConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(cfg.whitening, None);
     }
 }

@@ -132,6 +132,8 @@ pub struct HostBatch {
     pub goal: Vec<f32>,
     /// `T - t` per row.
     pub lengths: Vec<usize>,
+    /// Frame index `t` of each row in its episode.
+    pub frames: Vec<usize>,
     /// `[b, traj_len, 20]` normalised `s_{t+1} .. s_T`, zero-padded.
     pub trajectory: Vec<f32>,
     /// Rows of `trajectory` per batch row.
@@ -238,6 +240,7 @@ impl LoaderSpec {
             relative_goal: Vec::with_capacity(b * 20),
             goal: Vec::with_capacity(b * 20),
             lengths: Vec::with_capacity(b),
+            frames: Vec::with_capacity(b),
             trajectory: vec![0.0; b * traj_len * 20],
             traj_len,
             force_torque: Vec::with_capacity(b * 6),
@@ -286,6 +289,7 @@ impl LoaderSpec {
             let future = data.future(it.index);
             let len = future.len().min(self.max_len);
             out.lengths.push(len.max(1));
+            out.frames.push(s.t);
             for (j, st) in future.iter().take(len).enumerate() {
                 let at = (row * traj_len + j) * 20;
                 out.trajectory[at..at + 20].copy_from_slice(&norm(&n.state, st)?);

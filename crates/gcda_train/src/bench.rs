@@ -67,6 +67,7 @@ fn synthetic_batch(b: usize, wh: [usize; 2], max_len: usize) -> HostBatch {
         relative_goal: rows(&mut rng, 20),
         goal: rows(&mut rng, 20),
         lengths,
+        frames: vec![0; b],
         trajectory: rows(&mut rng, traj_len * 20),
         traj_len,
         force_torque: rows(&mut rng, 6),

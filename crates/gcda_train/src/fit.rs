@@ -107,6 +107,20 @@ fn metric_map(m: &Metrics) -> Vec<(String, f64)> {
     m.iter().map(|(k, v)| ((*k).to_string(), *v)).collect()
 }
 
+/// The value of a `[1]` loss tensor on the host (NaN when it is empty).
+pub(crate) fn loss_value(loss: &burn::tensor::Tensor<1>) -> Result<f64> {
+    Ok(f64::from(
+        to_vec("loss", loss.clone())
+            .map_err(|e| TrainError::Config {
+                field: "loss",
+                message: e.to_string(),
+            })?
+            .first()
+            .copied()
+            .unwrap_or(f32::NAN),
+    ))
+}
+
 /// Trains one network (or resumes it) and returns its final state. `metrics` receives one row per
 /// epoch and metric (`train`/`val`) and is written to `metrics.csv` at every epoch's commit.
 #[allow(clippy::too_many_arguments)]
@@ -218,16 +232,7 @@ pub fn fit<J: Job>(
             let batch = batch?;
             let loss = job.loss(&model, &batch, &device)?;
             let w = batch.len() as f64;
-            let total = f64::from(
-                to_vec("loss", loss.total.clone())
-                    .map_err(|e| TrainError::Config {
-                        field: "loss",
-                        message: e.to_string(),
-                    })?
-                    .first()
-                    .copied()
-                    .unwrap_or(f32::NAN),
-            );
+            let total = loss_value(&loss.total)?;
             if !total.is_finite() {
                 return Err(TrainError::Diverged {
                     network: name.to_string(),

@@ -166,30 +166,40 @@ impl Job for GazeJob {
         })
     }
     fn evaluate(&self, model: &GazePredictor, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
+        use gcda_policy::gaze::GazeEstimate;
         let mut m = Mean::new();
+        let width = model.raw_wh[0] as f64;
+        let stereo_px = |p: [f32; 4], t: &[f32]| {
+            let l = f64::from((p[0] - t[0]).hypot(p[1] - t[1]));
+            let r = f64::from((p[2] - t[2]).hypot(p[3] - t[3]));
+            (l + r) / 2.0
+        };
         for b in batches {
             let w = b.len() as f64;
             let loss = self.loss(model, b, device)?;
             m.add("loss", scalar(loss.total)?, w);
-            let pred = model.predict_px(b.image_tensor(device)).map_err(policy)?;
-            for (g, t) in pred.iter().zip(b.gaze_px.chunks(4)) {
-                let p = g.encode();
-                let l = f64::from((p[0] - t[0]).hypot(p[1] - t[1]));
-                let r = f64::from((p[2] - t[2]).hypot(p[3] - t[3]));
-                m.add("gaze_error_px", (l + r) / 2.0, 1.0);
-                m.add(
-                    "gaze_error_pct_width",
-                    100.0 * (l + r) / 2.0 / model.raw_wh[0] as f64,
-                    1.0,
-                );
-                let c = self.mean_gaze_px;
-                let bl = f64::from((c[0] - t[0]).hypot(c[1] - t[1]));
-                let br = f64::from((c[2] - t[2]).hypot(c[3] - t[3]));
-                m.add(
-                    "baseline_error_pct_width",
-                    100.0 * (bl + br) / 2.0 / model.raw_wh[0] as f64,
-                    1.0,
-                );
+            let image = b.image_tensor(device);
+            let mode = model.predict_px(image.clone()).map_err(policy)?;
+            let mean = model
+                .point_estimates_px(image.clone(), GazeEstimate::Mean)
+                .map_err(policy)?;
+            let top = model
+                .point_estimates_px(image, GazeEstimate::HeaviestMean)
+                .map_err(policy)?;
+            for (row, t) in b.gaze_px.chunks(4).enumerate() {
+                let first = b.frames.get(row) == Some(&0);
+                let e_mode = stereo_px(mode[row].encode(), t);
+                let e_base = stereo_px(self.mean_gaze_px, t);
+                m.add("gaze_error_px", e_mode, 1.0);
+                m.add("gaze_error_pct_width", 100.0 * e_mode / width, 1.0);
+                m.add("baseline_error_pct_width", 100.0 * e_base / width, 1.0);
+                m.add("baseline_error_px", e_base, 1.0);
+                m.add("gaze_mean_error_px", stereo_px(mean[row].encode(), t), 1.0);
+                m.add("gaze_top_error_px", stereo_px(top[row].encode(), t), 1.0);
+                if first {
+                    m.add("gaze_error_t0_px", e_mode, 1.0);
+                    m.add("baseline_error_t0_px", e_base, 1.0);
+                }
             }
         }
         Ok(m.finish())

@@ -8,6 +8,8 @@
 //! - [`data`]: the subtask's frames decoded once into memory by worker threads.
 //! - [`batch`]: normalisation statistics, augmented batch assembly on a background thread.
 //! - [`bench`]: training-step timings for `gcda bench train` (compared with the PyTorch twin).
+//! - [`synthetic_gaze`]: `gcda bench gaze-synthetic` — the gaze predictor on one-blob images with
+//!   the eye tracker's noise: does it localize, and how close to the noise floor.
 //! - [`split`]: the 90/10 train/validation split by episode, seeded.
 //! - [`augment`]: the appendix's augmentation — random brightness, contrast, saturation and hue,
 //!   and random erasing (Zhong et al.) — on 8-bit stereo images, seeded per sample.
@@ -26,6 +28,7 @@ pub mod metrics;
 pub mod run;
 pub mod rundir;
 pub mod split;
+pub mod synthetic_gaze;
 
 pub use augment::{AugmentConfig, augment_stereo};
 pub use error::TrainError;

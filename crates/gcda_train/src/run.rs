@@ -25,7 +25,7 @@ use crate::split::EpisodeSplit;
 use gcda_policy::Method;
 use gcda_policy::bundle::{Architecture, NetworkEntry, POLICY_FILE, PolicyManifest, Role};
 use gcda_policy::classifier::ConvClassifierConfig;
-use gcda_policy::gaze::GazePredictorConfig;
+use gcda_policy::gaze::{GazePredictorConfig, GazeWhitening};
 use gcda_policy::method::{LocalNetConfig, Preset};
 use gcda_types::{ActionTypeLabel, HardToReachCase, SubtaskId, TaskId};
 use indicatif::MultiProgress;
@@ -491,12 +491,14 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
         let (train, val) = both(&|_| Some(0));
+        let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
         let mut mean_gaze_px = [0f32; 4];
-        for it in &train {
-            for (m, g) in mean_gaze_px.iter_mut().zip(data.samples[it.index].gaze) {
-                *m += g / train.len().max(1) as f32;
+        for g in &gazes {
+            for (m, v) in mean_gaze_px.iter_mut().zip(g) {
+                *m += v / gazes.len().max(1) as f32;
             }
         }
+        cfg.whitening = GazeWhitening::fit(&gazes);
         planned.push(Planned {
             name: "gaze".into(),
             kind: NetworkKind::Gaze,

@@ -50,6 +50,34 @@ pub enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Trains the gaze predictor (the trainer's own job: NLL, RAdam lr 1e-4, batch 16) on
+    /// synthetic global images with one yellow blob at a random position and the eye tracker's
+    /// noise on the label, and reports the error curve beside the noise floor and the constant
+    /// predictor. Runs once with the mixture fitted in whitened gaze coordinates (what `gcda
+    /// train` does) and, with `--compare-pixels`, once in range-normalised pixels.
+    GazeSynthetic {
+        /// Optimizer steps per run.
+        #[arg(long, default_value_t = 2000)]
+        steps: usize,
+        /// Distractor blobs (red and blue) per image.
+        #[arg(long, default_value_t = 0)]
+        distractors: usize,
+        /// Also train with the plain range normalisation of the gaze (the pre-whitening recipe).
+        #[arg(long)]
+        compare_pixels: bool,
+        /// Learning rate, constant (the `sim` schedule's gaze rate; the paper's is 1e-4).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Network size: `sim` (128x72 global image), or `tiny` (32x18, the test's size).
+        #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
+        preset: NetPresetArg,
+        /// Seed of the data and the initialisation.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Directory for `report.md`, `curve.json` and `curve.png`.
+        #[arg(long, default_value = "runs/gaze-synthetic")]
+        out: PathBuf,
+    },
 }
 
 /// Runs `gcda bench`.
@@ -63,7 +91,99 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             out,
         } => train(*preset, *steps, python, twin, out.as_ref()),
         BenchCommand::Control { steps, out } => control(*steps, out.as_ref()),
+        BenchCommand::GazeSynthetic {
+            steps,
+            distractors,
+            compare_pixels,
+            lr,
+            preset,
+            seed,
+            out,
+        } => gaze_synthetic(*steps, *distractors, *compare_pixels, *lr, *preset, *seed, out),
     }
+}
+
+fn gaze_synthetic(
+    steps: usize,
+    distractors: usize,
+    compare_pixels: bool,
+    lr: f64,
+    preset: NetPresetArg,
+    seed: u64,
+    out: &std::path::Path,
+) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        lr.is_finite() && lr > 0.0,
+        "--lr must be a positive number, got {lr}"
+    );
+    use gcda_train::synthetic_gaze::{SyntheticGazeConfig, SyntheticGazeReport, plot, run};
+    anyhow::ensure!(steps > 0, "--steps must be at least 1");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut runs: Vec<(&str, SyntheticGazeReport)> = vec![];
+    let variants: &[(&str, bool)] = if compare_pixels {
+        &[("whitened gaze", true), ("pixel gaze", false)]
+    } else {
+        &[("whitened gaze", true)]
+    };
+    let base = match preset {
+        NetPresetArg::Sim => SyntheticGazeConfig::sim(steps),
+        NetPresetArg::Tiny => SyntheticGazeConfig::tiny(steps),
+        NetPresetArg::Paper => anyhow::bail!("--preset paper: the synthetic benchmark runs at sim or tiny"),
+    };
+    for (name, whiten) in variants {
+        let cfg = SyntheticGazeConfig {
+            distractors,
+            whiten: *whiten,
+            learning_rate: lr,
+            seed,
+            eval_every: 250.min(steps),
+            ..base.clone()
+        };
+        let bar = gcda_train::fit::progress_bar(true);
+        bar.set_prefix(name.to_string());
+        let report = run(&cfg, &bar)?;
+        bar.finish();
+        runs.push((name, report));
+    }
+    let preset_name = match preset {
+        NetPresetArg::Tiny => "tiny",
+        _ => "sim",
+    };
+    let mut md = format!(
+        "Gaze predictor (`{}` preset, {}x{} global image of a {}x{} raw image) trained on synthetic images: one yellow blob of radius {} px at a uniformly random position, {distractors} distractor blob(s), the simulator's eye-tracker noise on the label (fixation offset 1 %, jitter 0.3 % of the width per axis). RAdam lr {lr:e}, batch 16. Radial error in raw px, mean over both eyes and {} held-out images. `gcda bench gaze-synthetic --steps {steps} --distractors {distractors} --lr {lr:e}{} --preset {} --seed {seed}`.\n\n| run | steps | train s | mode | mixture mean | heaviest mean | mode vs true centre | floor | constant |\n|---|---|---|---|---|---|---|---|---|\n",
+        preset_name,
+        base.net.image_wh[0],
+        base.net.image_wh[1],
+        base.net.raw_wh[0],
+        base.net.raw_wh[1],
+        base.blob_radius_px,
+        runs.first().map_or(0, |r| r.1.config.eval_images),
+        if compare_pixels { " --compare-pixels" } else { "" },
+        preset_name,
+    );
+    for (name, r) in &runs {
+        if let Some(p) = r.last() {
+            md.push_str(&format!(
+                "| {name} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+                p.step,
+                r.train_seconds,
+                p.mode_px,
+                p.mean_px,
+                p.top_px,
+                p.mode_vs_truth_px,
+                r.floor_px,
+                r.constant_px
+            ));
+        }
+    }
+    let refs: Vec<(&str, &SyntheticGazeReport)> = runs.iter().map(|(n, r)| (*n, r)).collect();
+    plot(&refs, &out.join("curve.png"))?;
+    md.push_str("\n![curve](curve.png)\n");
+    let json = serde_json::to_vec_pretty(&runs.iter().map(|(n, r)| (n, r)).collect::<Vec<_>>())?;
+    gcda_train::rundir::write_atomic(&out.join("curve.json"), &json)?;
+    gcda_train::rundir::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    print!("{md}");
+    Ok(ExitCode::SUCCESS)
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
