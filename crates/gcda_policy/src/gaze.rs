@@ -351,29 +351,39 @@ impl GazePredictor {
     /// # Shapes
     /// - `image`: `[b, 6, h, w]`; returns `b` gazes
     pub fn predict_px(&self, image: Tensor<4>) -> Result<Vec<Gaze>> {
-        self.point_estimates_px(image, GazeEstimate::Mode)
+        let [mode] = self.point_estimates_px(image, [GazeEstimate::Mode])?;
+        Ok(mode)
     }
 
-    /// One point estimate of each image's gaze mixture, in raw pixels.
+    /// Point estimates of each image's gaze mixture, in raw pixels, from one forward pass: for
+    /// each of `estimates`, the `b` gazes.
     ///
     /// # Shapes
-    /// - `image`: `[b, 6, h, w]`; returns `b` gazes
-    pub fn point_estimates_px(&self, image: Tensor<4>, estimate: GazeEstimate) -> Result<Vec<Gaze>> {
+    /// - `image`: `[b, 6, h, w]`; returns `N` vectors of `b` gazes
+    pub fn point_estimates_px<const N: usize>(
+        &self,
+        image: Tensor<4>,
+        estimates: [GazeEstimate; N],
+    ) -> Result<[Vec<Gaze>; N]> {
         let mixtures = self.forward(image)?.to_host()?;
-        mixtures
-            .iter()
-            .map(|m| {
-                let x = match estimate {
-                    GazeEstimate::Mode => m.mode(self.mode_iters),
-                    GazeEstimate::Mean => m.mean(),
-                    GazeEstimate::HeaviestMean => m.heaviest_mean(),
-                };
-                Gaze::decode(&self.to_px(&x)).map_err(|e| PolicyError::Input {
-                    network: "GazePredictor",
-                    reason: e.to_string(),
-                })
+        let point = |m: &gcda_nn::mdn::GaussianMixture, estimate: GazeEstimate| {
+            let x = match estimate {
+                GazeEstimate::Mode => m.mode(self.mode_iters),
+                GazeEstimate::Mean => m.mean(),
+                GazeEstimate::HeaviestMean => m.heaviest_mean(),
+            };
+            Gaze::decode(&self.to_px(&x)).map_err(|e| PolicyError::Input {
+                network: "GazePredictor",
+                reason: e.to_string(),
             })
-            .collect()
+        };
+        let mut out = estimates.map(|_| Vec::with_capacity(mixtures.len()));
+        for m in &mixtures {
+            for (gazes, estimate) in out.iter_mut().zip(estimates) {
+                gazes.push(point(m, estimate)?);
+            }
+        }
+        Ok(out)
     }
 }
 

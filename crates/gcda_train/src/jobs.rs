@@ -8,11 +8,11 @@ use burn::tensor::{Device, Tensor};
 use gcda_nn::check::to_vec;
 use gcda_policy::classifier::{ConvClassifier, ConvClassifierConfig};
 use gcda_policy::common::OptimConfig;
-use gcda_policy::gaze::{GazePredictor, GazePredictorConfig};
+use gcda_policy::gaze::{GazeEstimate, GazePredictor, GazePredictorConfig, GazeWhitening};
 use gcda_policy::global::{GlobalActionConfig, GlobalActionNet, GlobalOutputKind};
 use gcda_policy::local::{LocalActionConfig, LocalActionNet};
 use gcda_policy::loss::{GlobalTargets, cross_entropy, global_loss, local_loss};
-use gcda_types::ArmSide;
+use gcda_types::{ArmSide, Gaze};
 use serde::Serialize;
 use std::path::Path;
 
@@ -142,6 +142,36 @@ pub struct GazeJob {
     pub mean_gaze_px: [f32; 4],
 }
 
+impl GazeJob {
+    /// The job for `cfg` trained on `train_gazes` (raw pixels): their mean is the constant
+    /// predictor, and with `whiten` the mixture is fitted in their whitened coordinates
+    /// ([`GazeWhitening::fit`]; `cfg.whitening` stays `None` when it cannot be fitted).
+    pub fn new(mut cfg: GazePredictorConfig, train_gazes: &[[f32; 4]], whiten: bool) -> Self {
+        let mut mean_gaze_px = [0f32; 4];
+        for g in train_gazes {
+            for (m, v) in mean_gaze_px.iter_mut().zip(g) {
+                *m += v / train_gazes.len().max(1) as f32;
+            }
+        }
+        cfg.whitening = if whiten {
+            GazeWhitening::fit(train_gazes)
+        } else {
+            None
+        };
+        Self { cfg, mean_gaze_px }
+    }
+}
+
+/// Mean of both eyes' radial errors, raw pixels, of `pred` against the row `target`
+/// (`[x_l, y_l, x_r, y_r]`).
+pub(crate) fn gaze_error_px(pred: &Gaze, target: &[f32]) -> Result<f64> {
+    let target = Gaze::decode(target).map_err(|e| TrainError::Config {
+        field: "gaze",
+        message: e.to_string(),
+    })?;
+    Ok(f64::from(pred.error_px(&target)))
+}
+
 impl Job for GazeJob {
     type Model = GazePredictor;
     type Config = GazePredictorConfig;
@@ -166,36 +196,33 @@ impl Job for GazeJob {
         })
     }
     fn evaluate(&self, model: &GazePredictor, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
-        use gcda_policy::gaze::GazeEstimate;
         let mut m = Mean::new();
         let width = model.raw_wh[0] as f64;
-        let stereo_px = |p: [f32; 4], t: &[f32]| {
-            let l = f64::from((p[0] - t[0]).hypot(p[1] - t[1]));
-            let r = f64::from((p[2] - t[2]).hypot(p[3] - t[3]));
-            (l + r) / 2.0
+        let c = self.mean_gaze_px;
+        let constant = Gaze {
+            left_px: [c[0], c[1]],
+            right_px: [c[2], c[3]],
         };
         for b in batches {
             let w = b.len() as f64;
             let loss = self.loss(model, b, device)?;
             m.add("loss", scalar(loss.total)?, w);
-            let image = b.image_tensor(device);
-            let mode = model.predict_px(image.clone()).map_err(policy)?;
-            let mean = model
-                .point_estimates_px(image.clone(), GazeEstimate::Mean)
-                .map_err(policy)?;
-            let top = model
-                .point_estimates_px(image, GazeEstimate::HeaviestMean)
+            let [mode, mean, top] = model
+                .point_estimates_px(
+                    b.image_tensor(device),
+                    [GazeEstimate::Mode, GazeEstimate::Mean, GazeEstimate::HeaviestMean],
+                )
                 .map_err(policy)?;
             for (row, t) in b.gaze_px.chunks(4).enumerate() {
                 let first = b.frames.get(row) == Some(&0);
-                let e_mode = stereo_px(mode[row].encode(), t);
-                let e_base = stereo_px(self.mean_gaze_px, t);
+                let e_mode = gaze_error_px(&mode[row], t)?;
+                let e_base = gaze_error_px(&constant, t)?;
                 m.add("gaze_error_px", e_mode, 1.0);
                 m.add("gaze_error_pct_width", 100.0 * e_mode / width, 1.0);
                 m.add("baseline_error_pct_width", 100.0 * e_base / width, 1.0);
                 m.add("baseline_error_px", e_base, 1.0);
-                m.add("gaze_mean_error_px", stereo_px(mean[row].encode(), t), 1.0);
-                m.add("gaze_top_error_px", stereo_px(top[row].encode(), t), 1.0);
+                m.add("gaze_mean_error_px", gaze_error_px(&mean[row], t)?, 1.0);
+                m.add("gaze_top_error_px", gaze_error_px(&top[row], t)?, 1.0);
                 if first {
                     m.add("gaze_error_t0_px", e_mode, 1.0);
                     m.add("baseline_error_t0_px", e_base, 1.0);

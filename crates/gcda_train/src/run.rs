@@ -25,7 +25,7 @@ use crate::split::EpisodeSplit;
 use gcda_policy::Method;
 use gcda_policy::bundle::{Architecture, NetworkEntry, POLICY_FILE, PolicyManifest, Role};
 use gcda_policy::classifier::ConvClassifierConfig;
-use gcda_policy::gaze::{GazePredictorConfig, GazeWhitening};
+use gcda_policy::gaze::GazePredictorConfig;
 use gcda_policy::method::{LocalNetConfig, Preset};
 use gcda_types::{ActionTypeLabel, HardToReachCase, SubtaskId, TaskId};
 use indicatif::MultiProgress;
@@ -492,18 +492,11 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
         let (train, val) = both(&|_| Some(0));
         let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
-        let mut mean_gaze_px = [0f32; 4];
-        for g in &gazes {
-            for (m, v) in mean_gaze_px.iter_mut().zip(g) {
-                *m += v / gazes.len().max(1) as f32;
-            }
-        }
-        cfg.whitening = GazeWhitening::fit(&gazes);
         planned.push(Planned {
             name: "gaze".into(),
             kind: NetworkKind::Gaze,
             role: Role::Gaze,
-            plan: Plan::Gaze(GazeJob { cfg, mean_gaze_px }),
+            plan: Plan::Gaze(GazeJob::new(cfg, &gazes, true)),
             image: ImageSource::Global,
             train,
             val,

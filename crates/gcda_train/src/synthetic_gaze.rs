@@ -12,10 +12,11 @@
 
 use crate::batch::{HostBatch, Item};
 use crate::error::{Result, TrainError};
-use crate::jobs::{GazeJob, Job};
+use crate::jobs::{GazeJob, Job, gaze_error_px};
 use burn::module::Module;
 use burn::optim::GradientsParams;
-use gcda_policy::gaze::{GazePredictorConfig, GazeWhitening};
+use gcda_policy::gaze::{GazeEstimate, GazePredictor, GazePredictorConfig};
+use gcda_types::Gaze;
 use indicatif::ProgressBar;
 use plotters::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -202,9 +203,10 @@ fn generate(cfg: &SyntheticGazeConfig, n: usize, rng: &mut ChaCha8Rng) -> Synthe
     out
 }
 
-fn batch(cfg: &SyntheticGazeConfig, s: &Synthetic) -> HostBatch {
+/// The batch of `s`'s images and labels (the fields the gaze job reads), and its true centres.
+fn batch(cfg: &SyntheticGazeConfig, s: Synthetic) -> (HostBatch, Vec<f32>) {
     let b = s.gaze_px.len() / 4;
-    HostBatch {
+    let batch = HostBatch {
         items: (0..b)
             .map(|index| Item {
                 source: 0,
@@ -212,10 +214,10 @@ fn batch(cfg: &SyntheticGazeConfig, s: &Synthetic) -> HostBatch {
                 label: 0,
             })
             .collect(),
-        image: s.image.clone(),
+        image: s.image,
         image_wh: cfg.net.image_wh,
         state: vec![],
-        gaze_px: s.gaze_px.clone(),
+        gaze_px: s.gaze_px,
         gaze: vec![],
         action: vec![],
         relative_goal: vec![],
@@ -226,23 +228,28 @@ fn batch(cfg: &SyntheticGazeConfig, s: &Synthetic) -> HostBatch {
         traj_len: 1,
         force_torque: vec![],
         labels: vec![0; b],
+    };
+    (batch, s.truth_px)
+}
+
+/// Mean over rows of [`gaze_error_px`] of `preds` against the rows of `targets`.
+fn mean_error(preds: &[Gaze], targets: &[f32]) -> Result<f64> {
+    let mut sum = 0.0;
+    for (p, t) in preds.iter().zip(targets.chunks(4)) {
+        sum += gaze_error_px(p, t)?;
     }
+    Ok(sum / preds.len().max(1) as f64)
 }
 
-fn stereo_error(p: &[f32], t: &[f32]) -> f64 {
-    let l = f64::from((p[0] - t[0]).hypot(p[1] - t[1]));
-    let r = f64::from((p[2] - t[2]).hypot(p[3] - t[3]));
-    (l + r) / 2.0
-}
-
-fn mean_error(preds: &[[f32; 4]], targets: &[f32]) -> f64 {
-    let n = preds.len().max(1) as f64;
-    preds
-        .iter()
-        .zip(targets.chunks(4))
-        .map(|(p, t)| stereo_error(p, t))
-        .sum::<f64>()
-        / n
+fn gazes(rows: &[f32]) -> Result<Vec<Gaze>> {
+    rows.chunks(4)
+        .map(|r| {
+            Gaze::decode(r).map_err(|e| TrainError::Config {
+                field: "synthetic gaze",
+                message: e.to_string(),
+            })
+        })
+        .collect()
 }
 
 /// Trains the gaze predictor on synthetic blobs and evaluates it every `eval_every` steps.
@@ -260,64 +267,40 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     let mut net = cfg.net.clone();
     net.seed = cfg.seed;
     net.optim.learning_rate = cfg.learning_rate;
-    net.whitening = if cfg.whiten {
-        Some(GazeWhitening::fit(&fit_gazes).ok_or(TrainError::Config {
+    let job = GazeJob::new(net, &fit_gazes, cfg.whiten);
+    if cfg.whiten && job.cfg.whitening.is_none() {
+        return Err(TrainError::Config {
             field: "synthetic gaze",
             message: "the whitening could not be fitted".into(),
-        })?)
-    } else {
-        None
-    };
-    let mut mean_gaze_px = [0f32; 4];
-    for g in &fit_gazes {
-        for (m, v) in mean_gaze_px.iter_mut().zip(g) {
-            *m += v / fit_gazes.len() as f32;
-        }
+        });
     }
-    let job = GazeJob {
-        cfg: net,
-        mean_gaze_px,
-    };
     let device = gcda_nn::cpu_device().autodiff();
     let eval_device = gcda_nn::cpu_device();
     let mut model = job.init(&device)?;
     let optim = job.optim();
     let mut opt = optim.radam.init();
-    let val_batch = batch(cfg, &val);
-    let truths: Vec<f32> = val.truth_px.clone();
-    let floor_px = mean_error(
-        &truths
-            .chunks(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect::<Vec<_>>(),
-        &val.gaze_px,
-    );
-    let constant_px = mean_error(&vec![mean_gaze_px; cfg.eval_images], &val.gaze_px);
-    let evaluate = |model: &gcda_policy::gaze::GazePredictor, step: usize| -> Result<CurvePoint> {
-        let metrics = job.evaluate(model, std::slice::from_ref(&val_batch), &eval_device)?;
-        let get = |k: &str| {
-            metrics
-                .iter()
-                .find(|(n, _)| *n == k)
-                .map_or(f64::NAN, |(_, v)| *v)
-        };
-        let image = val_batch.image_tensor(&eval_device);
-        let mode: Vec<[f32; 4]> = model
-            .predict_px(image)
+    let (val_batch, truths) = batch(cfg, val);
+    let floor_px = mean_error(&gazes(&truths)?, &val_batch.gaze_px)?;
+    let constant = gazes(&job.mean_gaze_px)?;
+    let constant_px = mean_error(&vec![constant[0]; cfg.eval_images], &val_batch.gaze_px)?;
+    let evaluate = |model: &GazePredictor, step: usize| -> Result<CurvePoint> {
+        let nll = crate::fit::loss_value(&job.loss(model, &val_batch, &eval_device)?.total)?;
+        let [mode, mean, top] = model
+            .point_estimates_px(
+                val_batch.image_tensor(&eval_device),
+                [GazeEstimate::Mode, GazeEstimate::Mean, GazeEstimate::HeaviestMean],
+            )
             .map_err(|e| TrainError::Config {
                 field: "synthetic gaze",
                 message: e.to_string(),
-            })?
-            .iter()
-            .map(|g| g.encode())
-            .collect();
+            })?;
         Ok(CurvePoint {
             step,
-            nll: get("loss"),
-            mode_px: get("gaze_error_px"),
-            mean_px: get("gaze_mean_error_px"),
-            top_px: get("gaze_top_error_px"),
-            mode_vs_truth_px: mean_error(&mode, &truths),
+            nll,
+            mode_px: mean_error(&mode, &val_batch.gaze_px)?,
+            mean_px: mean_error(&mean, &val_batch.gaze_px)?,
+            top_px: mean_error(&top, &val_batch.gaze_px)?,
+            mode_vs_truth_px: mean_error(&mode, &truths)?,
         })
     };
     bar.set_length(cfg.steps as u64);
@@ -326,7 +309,7 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     for step in 1..=cfg.steps {
         let started = std::time::Instant::now();
         let data = generate(cfg, optim.batch_size, &mut rng);
-        let loss = job.loss(&model, &batch(cfg, &data), &device)?;
+        let loss = job.loss(&model, &batch(cfg, data).0, &device)?;
         let value = crate::fit::loss_value(&loss.total)?;
         if !value.is_finite() {
             return Err(TrainError::Diverged {
@@ -465,13 +448,16 @@ mod tests {
     fn labels_carry_the_tracker_noise_and_the_floor_is_its_size() {
         let cfg = SyntheticGazeConfig::sim(0);
         let s = generate(&cfg, 400, &mut ChaCha8Rng::seed_from_u64(3));
-        let truths: Vec<[f32; 4]> = s.truth_px.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
-        let floor = mean_error(&truths, &s.gaze_px);
+        let truths = gazes(&s.truth_px).unwrap();
+        let floor = mean_error(&truths, &s.gaze_px).unwrap();
         // Offset 5.1 px + jitter 1.5 px per axis: mean radial ~6.7 px.
         assert!((5.5..8.0).contains(&floor), "{floor}");
         // The right eye sees the blob to the left (positive disparity), at the same height.
         for t in &truths {
-            assert!(t[2] < t[0] && (t[1] - t[3]).abs() < 1e-4, "{t:?}");
+            assert!(
+                t.right_px[0] < t.left_px[0] && (t.left_px[1] - t.right_px[1]).abs() < 1e-4,
+                "{t:?}"
+            );
         }
     }
 }
