@@ -226,3 +226,66 @@ fn sim_consecutive_peels_a_banana_and_writes_its_report() {
         serde_json::from_slice(&std::fs::read(out.join("trials.json")).unwrap()).unwrap();
     assert_eq!(trials[0]["subtasks"].as_array().unwrap().len(), 10);
 }
+
+/// `gcda bench tolerance` replays GraspBanana's demonstrations through the executor: unperturbed
+/// and raised 8 mm they grasp, lowered 8 mm the fingers meet the table (0/20 in the committed
+/// table); a subtask of another task is refused.
+#[test]
+fn bench_tolerance_measures_grasp_banana_against_its_goal_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gcda(
+        &[
+            "bench",
+            "tolerance",
+            "--task",
+            "banana",
+            "--subtask",
+            "grasp-banana",
+            "--scenes",
+            "2",
+            "--offsets-mm",
+            "-8,8",
+            "--yaw-deg",
+            "10",
+            "--out",
+            "tol",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("tol/tolerance.json")).unwrap()).unwrap();
+    let cells = json[0]["cells"].as_array().unwrap();
+    let cell = |axis: &str, offset: f64| {
+        let c = cells
+            .iter()
+            .find(|c| c["axis"] == axis && c["offset"].as_f64() == Some(offset))
+            .unwrap();
+        (c["successes"].as_u64().unwrap(), c["scenes"].as_u64().unwrap())
+    };
+    assert_eq!(cell("none", 0.0), (2, 2), "{json}");
+    assert_eq!(cell("z", 8.0), (2, 2), "{json}");
+    assert_eq!(cell("z", -8.0), (0, 2), "{json}");
+    assert!(
+        std::fs::read_to_string(dir.path().join("tol/tolerance.md"))
+            .unwrap()
+            .contains("| grasp-banana | 2/2 | 2/2 |")
+    );
+    let o = gcda(
+        &[
+            "bench",
+            "tolerance",
+            "--task",
+            "pick-coin",
+            "--subtask",
+            "grasp-banana",
+        ],
+        dir.path(),
+    );
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("not a learned subtask of task `pick-coin`"),
+        "{}",
+        text(&o)
+    );
+}

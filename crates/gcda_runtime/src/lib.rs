@@ -10,6 +10,7 @@
 //! - [`controller`]: [`SubtaskController`], the pure per-tick decision (observation in, safe command
 //!   out). The in-process loop and a policy server share it, so both give identical actions.
 //! - [`sequencer`]: [`TaskController`], the subtasks of a task in order (with the hand-crafted Push*).
+//! - [`replay`]: a recorded demonstration as a policy (the perfect imitation; tolerance bench).
 //! - [`testing`]: a kinematic point robot and scripted networks, for tests and examples.
 //! - [`run`]: the control loop against a [`gcda_types::Robot`] and a [`gcda_types::Clock`].
 
@@ -17,6 +18,7 @@ pub mod controller;
 pub mod error;
 pub mod latch;
 pub mod policy;
+pub mod replay;
 pub mod run;
 pub mod safety;
 pub mod sequencer;
@@ -27,6 +29,7 @@ pub use controller::{ControllerConfig, Decision, EndReason, Status, SubtaskContr
 pub use error::{PolicyError, RuntimeError};
 pub use latch::ActionTypeLatch;
 pub use policy::{PolicyInput, PolicyOutput, SubtaskPolicy};
+pub use replay::Replay;
 pub use run::{SubtaskRun, TaskRun, TaskTick, run_subtask, run_task};
 pub use safety::{SafetyConfig, SafetyEvent, SafetyFilter, WorkspaceBox};
 pub use sequencer::{PolicyProvider, PushConfig, SubtaskResult, TaskController, TaskDecision};

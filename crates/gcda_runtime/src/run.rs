@@ -1,5 +1,10 @@
 //! The control loop: observe, decide, command, wait for the next 5 Hz tick.
 //!
+//! A subtask's end is reported after the command of its last tick has been sent, so whoever
+//! scores the world there (the simulator) sees the last planned state executed — the predicted
+//! goal of a trajectory, e.g. GraspBanana's closed gripper — as a demonstrator is scored after its
+//! last command.
+//!
 //! Robot faults end the run with the robot told to hold (best effort: a robot that stopped
 //! answering may not hear it) and the fault in the outcome; an unreachable target is a safety hold
 //! for that tick, not the end of the run.
@@ -64,6 +69,7 @@ pub fn run_subtask(
             report.safety_events.push(event);
             report.command = Command::Hold;
         },
+        |_| {},
     );
     let status = match fault {
         Some(reason) => Status::Aborted { reason },
@@ -72,8 +78,9 @@ pub fn run_subtask(
     SubtaskRun { ticks, status }
 }
 
-/// Runs every subtask of `controller` in order; `on_subtask_end` sees each result as it happens
-/// (the simulator scores the world state there).
+/// Runs every subtask of `controller` in order; `on_subtask_end` sees each result once the command
+/// of the subtask's last tick has been sent (the simulator scores the world state there, and the
+/// next subtask's first observation comes after it).
 pub fn run_task(
     robot: &mut dyn Robot,
     clock: &mut dyn Clock,
@@ -92,36 +99,40 @@ pub fn run_task(
                 ended,
                 task_finished,
             } = controller.decide(obs, provider);
-            if let Some(r) = &ended {
-                on_subtask_end(r);
-            }
             let tick = TaskTick {
                 subtask,
                 command: command.clone(),
                 report,
                 loop_events: Vec::new(),
             };
-            (command, task_finished, tick)
+            (command, task_finished, (tick, ended))
         },
-        |tick, event| {
+        |(tick, _), event| {
             tick.loop_events.push(event);
             tick.command = Command::Hold;
         },
+        |(_, ended)| {
+            if let Some(r) = ended {
+                on_subtask_end(r);
+            }
+        },
     );
     TaskRun {
-        ticks,
+        ticks: ticks.into_iter().map(|(tick, _)| tick).collect(),
         results: controller.results().to_vec(),
         robot_fault,
     }
 }
 
 /// The shared loop: `tick` turns an observation into (command, last tick?, record);
-/// `rejected` notes on the record that the robot refused the command and held instead.
+/// `rejected` notes on the record that the robot refused the command and held instead; `sent` sees
+/// the record once the robot has been commanded (or has failed), before the next observation.
 fn control_loop<R>(
     robot: &mut dyn Robot,
     clock: &mut dyn Clock,
     mut tick: impl FnMut(&Observation) -> (Command, bool, R),
     mut rejected: impl FnMut(&mut R, SafetyEvent),
+    mut sent: impl FnMut(&R),
 ) -> (Vec<R>, Option<String>) {
     let period = Duration::from_secs_f32(1.0 / CONTROL_HZ);
     let mut deadline = clock.now();
@@ -132,8 +143,8 @@ fn control_loop<R>(
             Err(e) => return (records, Some(abort(robot, "observe", e))),
         };
         let (command, last, mut record) = tick(&obs);
-        match robot.command(&command) {
-            Ok(()) => {}
+        let fault = match robot.command(&command) {
+            Ok(()) => None,
             Err(RobotError::Unreachable { arm, reason }) => {
                 // No IK solution: the robot did not move; hold and report.
                 rejected(
@@ -142,17 +153,18 @@ fn control_loop<R>(
                         reason: format!("{arm}: {reason}"),
                     },
                 );
-                if let Err(e) = robot.command(&Command::Hold) {
-                    records.push(record);
-                    return (records, Some(abort(robot, "hold", e)));
-                }
+                robot
+                    .command(&Command::Hold)
+                    .err()
+                    .map(|e| abort(robot, "hold", e))
             }
-            Err(e) => {
-                records.push(record);
-                return (records, Some(abort(robot, "command", e)));
-            }
-        }
+            Err(e) => Some(abort(robot, "command", e)),
+        };
+        sent(&record);
         records.push(record);
+        if fault.is_some() {
+            return (records, fault);
+        }
         if last {
             return (records, None);
         }

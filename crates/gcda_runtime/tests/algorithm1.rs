@@ -257,3 +257,62 @@ fn grasp_neck_push_peel_neck_run_in_sequence() {
     assert!((moved + 0.03).abs() < 1e-6, "{moved}");
     assert!(task.current().is_none());
 }
+
+/// A robot that counts the commands it was sent.
+struct Counting {
+    inner: PointRobot,
+    sent: std::rc::Rc<std::cell::Cell<usize>>,
+}
+
+impl gcda_types::Robot for Counting {
+    fn observe(&mut self) -> Result<gcda_types::Observation, gcda_types::RobotError> {
+        self.inner.observe()
+    }
+    fn command(&mut self, command: &Command) -> Result<(), gcda_types::RobotError> {
+        self.sent.set(self.sent.get() + 1);
+        self.inner.command(command)
+    }
+}
+
+/// The scorer in `on_subtask_end` must see the world after the subtask's last command (for a
+/// trajectory-end subtask that command is the predicted goal): each subtask is reported once the
+/// robot has received every command of its ticks, and before the next subtask's first.
+#[test]
+fn a_subtask_is_reported_after_its_last_command_was_sent() {
+    let inner = PointRobot::new(-0.2);
+    let mut peel = Scripted::new(0.0, &inner.seen);
+    peel.local_first = true;
+    let mut provider = Provider {
+        grasp: Scripted::new(0.1, &inner.seen),
+        peel,
+    };
+    let sent = std::rc::Rc::new(std::cell::Cell::new(0));
+    let mut robot = Counting {
+        inner,
+        sent: std::rc::Rc::clone(&sent),
+    };
+    let mut task = gcda_runtime::TaskController::with_subtasks(
+        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
+        ControllerConfig::for_preset(VisionPreset::SIM),
+        gcda_runtime::PushConfig::default(),
+    );
+    let mut seen_at_end = Vec::new();
+    let run = gcda_runtime::run_task(
+        &mut robot,
+        &mut ManualClock::default(),
+        &mut task,
+        &mut provider,
+        &mut |_| seen_at_end.push(sent.get()),
+    );
+    let mut cumulative = 0;
+    let expected: Vec<usize> = run
+        .results
+        .iter()
+        .map(|r| {
+            cumulative += r.ticks;
+            cumulative
+        })
+        .collect();
+    assert_eq!(seen_at_end, expected);
+    assert_eq!(sent.get(), run.ticks.len());
+}

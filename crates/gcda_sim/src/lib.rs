@@ -34,6 +34,6 @@ pub use collect::{
     collect_episodes_with, run_episode, scene_views, start_world,
 };
 pub use error::SimError;
-pub use robot::SimRobot;
-pub use tasks::{score, subtask_succeeded};
+pub use robot::{SharedSim, SimRobot};
+pub use tasks::{look_point, score, subtask_succeeded};
 pub use world::{ArmTarget, World, WorldConfig};

@@ -879,6 +879,10 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
 
 /// Moves one hand (gripper closed into a paddle, tool down) against the bowl's outer wall on
 /// its side, at 40 % of the wall height; the other hand holds still.
+/// Where on the bowl's wall a Support* hand touches, as a fraction of the wall's height (drawn per
+/// demonstration).
+const SUPPORT_HEIGHT_FRAC: std::ops::Range<f32> = 0.35..0.55;
+
 struct SupportExpert {
     side: ArmSide,
     phase: Phase,
@@ -985,7 +989,7 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
     let xy = [rng.random_range(-0.05..0.06), rng.random_range(0.04..0.16)];
     let radius = rng.random_range(0.06..0.08);
     let height = rng.random_range(0.05..0.07);
-    let height_frac = rng.random_range(0.35..0.55);
+    let height_frac = rng.random_range(SUPPORT_HEIGHT_FRAC);
     let park = |s: ArmSide| match s {
         ArmSide::Left => [-0.32, -0.05, 0.30],
         ArmSide::Right => [0.32, -0.05, 0.30],
@@ -1113,6 +1117,46 @@ fn touching(world: &World, a: ColliderHandle, b: ColliderHandle) -> bool {
         .physics
         .contact_pair(a, b)
         .is_some_and(|p| p.has_any_active_contact())
+}
+
+/// Where the demonstrator attends during `subtask`, from the world as it is: the point its eye
+/// tracker fixates, which `gcda run` measures the predicted gaze against and `--oracle-gaze`
+/// looks at. The coin (PickCoin); the grasp point a quarter along the banana (GraspBanana); the
+/// banana's middle (PickUp); the neck's middle (GraspNeck, Push*, and PeelNeck, whose expert
+/// looks at the neck's base and then the peel's front); the flap's border of the strip being
+/// reached or peeled (ReachRight/PeelRight: the right strip; Reposition, ReachLeft/PeelLeft: the
+/// left strip); the middle of the bowl (SupportRight/SupportLeft, whose experts look at their
+/// contact point on its wall, and Move, whose expert looks at the bowl and then the tray). `None`
+/// when the scene lacks the object.
+pub fn look_point(subtask: SubtaskId, world: &World) -> Option<Vector> {
+    let banana = || world.scene.banana.as_ref();
+    let border = |id: StripId| {
+        world
+            .scene
+            .strip(id)
+            .and_then(|s| s.border_in_world(&world.physics))
+            .map(|(b, _)| b)
+    };
+    match subtask {
+        SubtaskId::PickCoin => world
+            .scene
+            .thin
+            .and_then(|t| world.physics.bodies.get(t.body))
+            .map(|b| b.translation()),
+        SubtaskId::GraspBanana => banana_tasks::grasp_look(world),
+        SubtaskId::PickUp => banana()?.middle_in_world(&world.physics),
+        SubtaskId::GraspNeck | SubtaskId::Push | SubtaskId::PeelNeck => {
+            banana()?.neck_centre_in_world(&world.physics)
+        }
+        SubtaskId::ReachRight | SubtaskId::PeelRight => border(StripId::Right),
+        SubtaskId::Reposition | SubtaskId::ReachLeft | SubtaskId::PeelLeft => border(StripId::Left),
+        SubtaskId::SupportRight | SubtaskId::SupportLeft | SubtaskId::Move => {
+            world.scene.bowl.as_ref().map(|_| {
+                let (c, _, h) = SupportExpert::bowl(world);
+                c + Vector::Z * (0.5 * h)
+            })
+        }
+    }
 }
 
 /// The appendix score (0 / 0.5 / 1) of a subtask from the world state at its end.

@@ -1,5 +1,7 @@
-//! `gcda bench train`: training throughput of the local- and global-action networks, burn beside
-//! the PyTorch twin, in one invocation (so both run on the same machine in the same state).
+//! `gcda bench`: `train`, training throughput of the local- and global-action networks, burn beside
+//! the PyTorch twin, in one invocation (so both run on the same machine in the same state);
+//! `control`, the latency of one control step; `gaze-synthetic`, the gaze predictor on synthetic
+//! images; `tolerance` ([`super::tolerance`]), the goal precision each subtask needs.
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
@@ -78,6 +80,10 @@ pub enum BenchCommand {
         #[arg(long, default_value = "runs/gaze-synthetic")]
         out: PathBuf,
     },
+    /// How precise each subtask's networks must be: every expert demonstration replayed through
+    /// Algorithm 1's executor with the effective arm's goal offset along x, y, z or yaw, scored by
+    /// the simulator (success against the offset, per subtask; `tolerance.md`).
+    Tolerance(super::tolerance::ToleranceArgs),
 }
 
 /// Runs `gcda bench`.
@@ -100,6 +106,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             seed,
             out,
         } => gaze_synthetic(*steps, *distractors, *compare_pixels, *lr, *preset, *seed, out),
+        BenchCommand::Tolerance(t) => super::tolerance::run(t),
     }
 }
 

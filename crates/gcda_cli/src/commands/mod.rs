@@ -11,6 +11,7 @@ pub mod run;
 pub mod serve;
 pub mod sim;
 pub mod tasks;
+pub mod tolerance;
 pub mod trace_plot;
 pub mod train;
 

@@ -5,7 +5,8 @@
 //! where a person would look?", which separates gaze-prediction failures from action-network
 //! failures. The gaze is the synthetic operator's (`gcda_sim::gaze::EyeTracker`, with its
 //! fixation offsets and jitter, i.e. the distribution the networks were trained on), looking at
-//! the point `gcda run`'s traces call the target (the coin's centre, the banana neck's centre).
+//! the point `gcda run`'s traces call the target, where the running subtask's operator looks
+//! (`gcda_sim::look_point`: the coin, GraspBanana's grasp point, the neck, the flap, ...).
 //! Where the scene has no such point the trained gaze predictor is used. Scores measured this way
 //! are never GC-DA's scores.
 

@@ -68,7 +68,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps)]
     pub max_steps: usize,
     /// Diagnostic: replace the gaze predictor by the simulator's eye tracker fixating the task's
-    /// target (coin, banana neck), to tell gaze failures from action-network failures. Scores
+    /// target (where the subtask's operator looks: the coin, the grasp point, the neck, the
+    /// flap), to tell gaze failures from action-network failures. Scores
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
@@ -145,6 +146,9 @@ struct Shared {
     seen: Vec<Seen>,
     /// `--oracle-gaze`: the synthetic operator and where its gaze goes for the controller.
     oracle: Option<(gcda_sim::gaze::EyeTracker, GazeSlot)>,
+    /// The subtask running now (advanced by the loop's `on_subtask_end`), whose operator's look
+    /// point is the target.
+    current: Rc<std::cell::Cell<Option<SubtaskId>>>,
 }
 
 /// What the trace keeps of one observation.
@@ -154,25 +158,17 @@ pub type Seen = (
     Option<gcda_types::Gaze>,
 );
 
-/// The point the effective hand must reach, from the simulator's scene (for failure analysis only;
-/// the policy never sees it): the thin object's centre, or the middle of the banana's neck.
-fn target_point(world: &gcda_sim::World) -> Option<[f32; 3]> {
-    if let Some(thin) = world.scene.thin {
-        return world
-            .physics
-            .bodies
-            .get(thin.body)
-            .map(|b| b.translation().to_array());
-    }
-    let banana = world.scene.banana.as_ref()?;
-    banana.neck_centre_in_world(&world.physics).map(|p| p.to_array())
+/// Where the operator of `subtask` looks, from the simulator's scene (for failure analysis and
+/// `--oracle-gaze` only; the policy never sees it): [`gcda_sim::look_point`].
+fn target_point(subtask: Option<SubtaskId>, world: &gcda_sim::World) -> Option<[f32; 3]> {
+    gcda_sim::look_point(subtask?, world).map(|p| p.to_array())
 }
 
 impl Robot for Shared {
     fn observe(&mut self) -> Result<Observation, RobotError> {
         let obs = self.sim.borrow_mut().observe()?;
         let world = &self.sim.borrow().world;
-        let target = target_point(world);
+        let target = target_point(self.current.get(), world);
         let target_gaze = target.and_then(|t| world.gaze_at(t));
         if let Some((eye, slot)) = &mut self.oracle {
             slot.set(target.map(|t| eye.sample_at(&world.rig, t)));
@@ -258,11 +254,13 @@ pub fn closed_loop_trials(
                 Rc::clone(&slot),
             )
         });
+        let current = Rc::new(std::cell::Cell::new(Some(first)));
         let mut robot = Shared {
             sim: Rc::clone(&sim),
             log: (writer.is_some() || rrd.is_some()).then(Vec::new),
             seen: Vec::new(),
             oracle,
+            current: Rc::clone(&current),
         };
         let config = ControllerConfig {
             max_steps,
@@ -293,6 +291,8 @@ pub fn closed_loop_trials(
                 let world = &mut sim.borrow_mut().world;
                 gcda_sim::tasks::consecutive::hand_over(world, r.subtask, s, &cfg.task);
             }
+            let next = subtasks.iter().position(|x| *x == r.subtask).map(|k| k + 1);
+            current.set(next.and_then(|k| subtasks.get(k)).copied());
         });
         let safety_events = run
             .ticks
@@ -423,10 +423,12 @@ fn trace_points(seen: &[Seen], ticks: &[gcda_runtime::TaskTick]) -> Vec<TracePoi
         .collect()
 }
 
-/// A markdown table of the trials: per subtask the mean score and success rate.
+/// A markdown table of the trials: per subtask the mean score and the success rate with its 95 %
+/// Wilson score interval.
 pub fn score_table(task: TaskId, trials: &[Trial]) -> String {
-    let mut md =
-        String::from("| subtask | trials | mean score | success (score > 0.5) |\n|---|---|---|---|\n");
+    let mut md = String::from(
+        "| subtask | trials | mean score | success (score > 0.5) | 95 % interval |\n|---|---|---|---|---|\n",
+    );
     for sub in task.spec().subtasks {
         let s: Vec<f32> = trials
             .iter()
@@ -437,15 +439,32 @@ pub fn score_table(task: TaskId, trials: &[Trial]) -> String {
         }
         let mean = s.iter().sum::<f32>() / s.len() as f32;
         let ok = s.iter().filter(|&&v| v > 0.5).count();
+        let [lo, hi] = wilson_interval(ok, s.len());
         md.push_str(&format!(
-            "| {} | {} | {mean:.3} | {ok}/{} ({:.0}%) |\n",
+            "| {} | {} | {mean:.3} | {ok}/{} ({:.0}%) | {:.0}-{:.0}% |\n",
             sub.name(),
             s.len(),
             s.len(),
-            100.0 * ok as f32 / s.len() as f32
+            100.0 * ok as f32 / s.len() as f32,
+            100.0 * lo,
+            100.0 * hi
         ));
     }
     md
+}
+
+/// The 95 % Wilson score interval of a success rate `k / n` (fractions; `[0, 1]` for `n = 0`):
+/// unlike the normal approximation it stays inside [0, 1] and is not empty at 0/n or n/n, which
+/// closed-loop trials often score.
+pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (z, n, p) = (1.959_964, n as f64, k as f64 / n as f64);
+    let d = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / d;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 /// One line on the gaze the trials used: the mean over trials of each trial's mean distance from
@@ -551,6 +570,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn wilson_intervals_match_the_textbook_values() {
+        let r = |k, n| super::wilson_interval(k, n).map(|v| (v * 1000.0).round() / 1000.0);
+        assert_eq!(r(15, 20), [0.531, 0.888]);
+        assert_eq!(r(0, 20), [0.0, 0.161]);
+        assert_eq!(r(20, 20), [0.839, 1.0]);
+        assert_eq!(super::wilson_interval(0, 0), [0.0, 1.0]);
+    }
     use super::*;
     use SubtaskId::*;
 

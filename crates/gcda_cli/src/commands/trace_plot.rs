@@ -14,7 +14,7 @@ pub struct TracePoint {
     pub hand_m: [f32; 3],
     /// Effective gripper state (0 open, 1 closed).
     pub gripper: f32,
-    /// The task's target point this tick (coin centre, neck centre), world frame, metres.
+    /// Where the subtask's operator looks this tick ([`gcda_sim::look_point`]), world frame, metres.
     pub target_m: Option<[f32; 3]>,
     /// The effective arm's position in the current predicted goal, metres.
     pub goal_m: Option<[f32; 3]>,

@@ -83,6 +83,17 @@ struct TableBanana {
 
 /// The grasp point, the unit direction along the banana towards the neck (horizontal part) and
 /// the banana's radius there, world frame.
+/// GraspBanana's grasp point (where its operator looks): on the axis of the banana on the table,
+/// [`GRASP_FRACTION`] of its length from its base.
+pub(super) fn grasp_look(world: &World) -> Option<Vector> {
+    let b = world.scene.banana.as_ref()?;
+    world.physics.bodies.get(b.body)?;
+    Some(grasp_point(world, GRASP_FRACTION * b.shape.length_m).0)
+}
+
+/// Where along the banana GraspBanana's left hand grasps it, as a fraction of its length.
+const GRASP_FRACTION: f32 = 0.25;
+
 fn grasp_point(world: &World, s_m: f32) -> (Vector, Vector, f32) {
     let Some(b) = world.scene.banana.as_ref() else {
         return (Vector::ZERO, Vector::X, 0.015);
@@ -141,7 +152,7 @@ fn table_scene(
     let on_side = Rotation::from_mat3(&Matrix::from_cols(across, d.cross(across), d));
     let mid = 0.5 * shape.length_m / shape.curvature_radius_m;
     let banana_rot = (on_side * Rotation::from_axis_angle(Vector::Y, -mid)).normalize();
-    let grasp_s_m = 0.25 * shape.length_m;
+    let grasp_s_m = GRASP_FRACTION * shape.length_m;
     let centre_xy = Vector::new(rng.random_range(-0.16..-0.06), rng.random_range(-0.02..0.10), 0.0);
     let (mid_local, _) = shape.axis_at(0.5 * shape.length_m);
     let lift = shape.thickness_m + 0.001;
