@@ -168,3 +168,48 @@ pub fn hold_decision(event: &SafetyEvent, subtask: Option<&str>) -> proto::Decis
         ..Default::default()
     }
 }
+
+/// Most characters of client text [`echo_client_text`] copies into a status message.
+pub const MAX_ECHOED_CHARS: usize = 64;
+
+/// Client-supplied text, quoted and escaped for a status message, cut at [`MAX_ECHOED_CHARS`]
+/// characters (of the escaped form, on a character boundary) with an ellipsis and the original
+/// length: `"aaaa…" (10000 bytes)`. Every status that repeats client text goes through this, so a
+/// client cannot make the server build, log or send back arbitrarily large messages.
+pub fn echo_client_text(text: &str) -> String {
+    let mut shown = String::new();
+    let mut n = 0;
+    for c in text.chars() {
+        let escaped = c.escape_debug();
+        if n + escaped.len() > MAX_ECHOED_CHARS {
+            return format!("\"{shown}…\" ({} bytes)", text.len());
+        }
+        n += escaped.len();
+        shown.extend(escaped);
+    }
+    format!("\"{shown}\"")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn echoed_client_text_is_capped_on_a_char_boundary() {
+        assert_eq!(echo_client_text("peel-banana"), "\"peel-banana\"");
+        let long = "a".repeat(10_000);
+        let e = echo_client_text(&long);
+        assert_eq!(e, format!("\"{}…\" (10000 bytes)", "a".repeat(MAX_ECHOED_CHARS)));
+        // Multi-byte characters are never split; control characters are escaped and counted
+        // escaped.
+        let e = echo_client_text(&"é".repeat(100));
+        assert!(
+            e.starts_with(&format!("\"{}…\"", "é".repeat(MAX_ECHOED_CHARS))),
+            "{e}"
+        );
+        assert!(e.ends_with("(200 bytes)"), "{e}");
+        let e = echo_client_text(&"\u{1b}".repeat(100));
+        assert!(e.len() < 100, "{e}");
+        assert!(!e.contains('\u{1b}'), "{e}");
+    }
+}

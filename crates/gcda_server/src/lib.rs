@@ -6,10 +6,21 @@
 //! exactly what the in-process executor computes. No pickles: any language with gRPC is a client
 //! (see `examples/python_client.py`).
 //!
-//! Safety of the service itself: it binds to loopback unless a shared token is configured; with a
-//! token every call must carry `authorization: Bearer <token>`; malformed observations get
-//! `INVALID_ARGUMENT` naming the field, oversized messages `OUT_OF_RANGE` (tonic's decode
-//! limit), a measured state with NaN gets a hold with the event reported; nothing panics.
+//! Security model (see the crate README for more):
+//! - Without a token the server only listens on loopback, for a robot on the same host.
+//! - With a token (any address) every RPC must carry `authorization: Bearer <token>`, compared in
+//!   constant time; anything else gets `UNAUTHENTICATED`. A token must be at least
+//!   [`MIN_TOKEN_LEN`] printable ASCII characters with no whitespace ([`validate_token`]);
+//!   [`serve`] and [`serve_with_listener`] refuse a weaker one with [`ServeError::WeakToken`].
+//! - At most [`ServerConfig::max_streams`] `Control` streams run at once (default
+//!   [`DEFAULT_MAX_STREAMS`]; each holds its own copy of the networks); more get
+//!   `RESOURCE_EXHAUSTED`.
+//! - Messages over [`ServerConfig::max_message_bytes`] (8 MiB default) get `OUT_OF_RANGE` (tonic's
+//!   decode limit); malformed observations get `INVALID_ARGUMENT` naming the field, with any client
+//!   text repeated in it cut to 64 characters; a measured state with NaN gets a hold with the event
+//!   reported; nothing panics.
+//! - There is no TLS: on an untrusted network, reach the server through an SSH tunnel or a
+//!   TLS-terminating proxy.
 
 pub mod client;
 pub mod convert;
@@ -22,4 +33,7 @@ pub mod proto {
 }
 
 pub use client::{RemoteRun, run_remote};
-pub use service::{ProviderFactory, ServeError, ServerConfig, serve, serve_with_listener};
+pub use service::{
+    DEFAULT_MAX_STREAMS, MIN_TOKEN_LEN, ProviderFactory, ServeError, ServerConfig, serve,
+    serve_with_listener, validate_token,
+};

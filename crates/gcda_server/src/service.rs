@@ -1,13 +1,13 @@
 //! The `Policy` service: one [`TaskController`] per `Control` stream.
 
-use crate::convert::{Decoded, decode_observation, encode_decision, hold_decision};
+use crate::convert::{Decoded, decode_observation, echo_client_text, encode_decision, hold_decision};
 use crate::proto::{self, policy_server};
 use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider, PushConfig, TaskController};
 use gcda_types::SubtaskId;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::Instant;
-use tokio::sync::mpsc;
+use std::time::{Duration, Instant};
+use tokio::sync::{Semaphore, mpsc};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
 use tonic::{Request, Response, Status, Streaming};
@@ -38,11 +38,30 @@ pub struct ServerConfig {
     pub controller: ControllerConfig,
     /// The hand-crafted Push*.
     pub push: PushConfig,
-    /// Shared token; required for any non-loopback address.
+    /// Shared token; required for any non-loopback address. When set (on any address), every call
+    /// must carry `authorization: Bearer <token>`; see [`validate_token`] for what is accepted.
     pub token: Option<String>,
     /// Largest accepted message, bytes (default: two raw `paper` images plus headroom, 8 MiB).
     pub max_message_bytes: usize,
+    /// Most `Control` streams served at once (default [`DEFAULT_MAX_STREAMS`], at least 1). Each
+    /// stream holds its own copy of the networks and a thread, so this bounds the server's memory;
+    /// a stream over the limit is refused with `RESOURCE_EXHAUSTED`.
+    pub max_streams: usize,
 }
+
+/// Default of [`ServerConfig::max_streams`].
+pub const DEFAULT_MAX_STREAMS: usize = 4;
+
+/// Shortest accepted token, in characters.
+pub const MIN_TOKEN_LEN: usize = 16;
+
+/// Per-connection HTTP/2 stream limit on top of [`ServerConfig::max_streams`]: room for `Info`
+/// calls and for refused `Control` attempts to get their answer.
+const HTTP2_STREAM_HEADROOM: usize = 16;
+
+/// How often an idle connection is pinged; a peer that does not answer (a robot that lost power or
+/// network) is dropped after tonic's keepalive timeout, and its stream slot is freed.
+const HTTP2_KEEPALIVE_INTERVAL: Duration = Duration::from_secs(30);
 
 impl ServerConfig {
     /// Defaults for a subtask sequence.
@@ -54,8 +73,42 @@ impl ServerConfig {
             push: PushConfig::default(),
             token: None,
             max_message_bytes: 8 << 20,
+            max_streams: DEFAULT_MAX_STREAMS,
         }
     }
+
+    /// Whether this configuration may be served on `addr`: the token rule ([`validate_token`]),
+    /// `max_streams >= 1`, and a token for any non-loopback address. [`serve`] and
+    /// [`serve_with_listener`] run this check themselves; call it to fail before expensive set-up
+    /// such as loading models.
+    pub fn check(&self, addr: SocketAddr) -> Result<(), ServeError> {
+        if let Some(token) = &self.token {
+            validate_token(token)?;
+        }
+        if self.max_streams == 0 {
+            return Err(ServeError::NoStreams);
+        }
+        if !addr.ip().is_loopback() && self.token.is_none() {
+            return Err(ServeError::NotLoopback { addr });
+        }
+        Ok(())
+    }
+}
+
+/// Checks a shared token: at least [`MIN_TOKEN_LEN`] characters, each printable ASCII other than
+/// space (`!` to `~`), so it is hard to guess and is a valid HTTP header value as is. Generate one
+/// with e.g. `openssl rand -hex 32`. The error says what is wrong and never contains the token.
+pub fn validate_token(token: &str) -> Result<(), ServeError> {
+    let reason = if token.is_empty() {
+        "it is empty"
+    } else if !token.bytes().all(|b| b.is_ascii_graphic()) {
+        "it contains whitespace or a character outside printable ASCII"
+    } else if token.len() < MIN_TOKEN_LEN {
+        "it is too short"
+    } else {
+        return Ok(());
+    };
+    Err(ServeError::WeakToken { reason })
 }
 
 /// Why the server could not start.
@@ -70,6 +123,18 @@ pub enum ServeError {
         /// The requested address.
         addr: SocketAddr,
     },
+    /// The configured token does not meet the rule of [`validate_token`].
+    #[error(
+        "refusing a weak token ({reason}): a token must be at least {min} printable ASCII characters with no whitespace (e.g. `openssl rand -hex 32`)",
+        min = MIN_TOKEN_LEN
+    )]
+    WeakToken {
+        /// What is wrong with it (never the token itself).
+        reason: &'static str,
+    },
+    /// `max_streams` is 0: no `Control` stream could ever be served.
+    #[error("max_streams is 0: at least one Control stream must be allowed")]
+    NoStreams,
     /// Binding or serving failed.
     #[error("{addr}: {source}")]
     Io {
@@ -86,15 +151,29 @@ pub enum ServeError {
 struct Service {
     config: ServerConfig,
     factory: Arc<dyn ProviderFactory>,
+    /// `Bearer <token>` as the header must read, when a token is configured.
+    expected_auth: Option<Vec<u8>>,
+    /// One permit per `Control` stream that may run.
+    streams: Arc<Semaphore>,
 }
 
 impl Service {
+    fn new(config: ServerConfig, factory: Arc<dyn ProviderFactory>) -> Self {
+        Self {
+            expected_auth: config.token.as_ref().map(|t| format!("Bearer {t}").into_bytes()),
+            // Clamped: `Semaphore::new` panics above its maximum, which is unlimited in practice.
+            streams: Arc::new(Semaphore::new(config.max_streams.min(Semaphore::MAX_PERMITS))),
+            config,
+            factory,
+        }
+    }
+
     fn check_token<T>(&self, req: &Request<T>) -> Result<(), Status> {
-        let Some(token) = &self.config.token else {
+        let Some(expected) = &self.expected_auth else {
             return Ok(());
         };
-        let given = req.metadata().get("authorization").and_then(|v| v.to_str().ok());
-        if given == Some(format!("Bearer {token}").as_str()) {
+        let given = req.metadata().get("authorization").map(|v| v.as_bytes());
+        if given.is_some_and(|g| constant_time_eq(g, expected)) {
             Ok(())
         } else {
             Err(Status::unauthenticated(
@@ -102,6 +181,22 @@ impl Service {
             ))
         }
     }
+}
+
+/// Compares the whole of two byte strings in time that depends only on their lengths, so response
+/// times do not reveal how many leading characters of a guessed token were right. Written here
+/// rather than pulling in the `subtle` crate: it is one loop, and the `black_box` on the
+/// accumulator is the same optimisation barrier `subtle` relies on. Only the length can leak, which
+/// does not help guess a token of 16 or more characters (`subtle`'s slice comparison leaks it too).
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut diff = 0u8;
+    for (x, y) in a.iter().zip(b) {
+        diff = std::hint::black_box(diff | (x ^ y));
+    }
+    diff == 0
 }
 
 #[tonic::async_trait]
@@ -131,6 +226,14 @@ impl policy_server::Policy for Service {
         req: Request<Streaming<proto::Observation>>,
     ) -> Result<Response<Self::ControlStream>, Status> {
         self.check_token(&req)?;
+        // Before loading models: a refused stream costs nothing. The permit moves into the session
+        // thread and is released when the stream ends.
+        let permit = Arc::clone(&self.streams).try_acquire_owned().map_err(|_| {
+            Status::resource_exhausted(format!(
+                "the server already runs its limit of {} Control streams (max_streams); try again when one ends",
+                self.config.max_streams
+            ))
+        })?;
         let mut inbound = req.into_inner();
         let mut provider = self
             .factory
@@ -141,6 +244,7 @@ impl policy_server::Policy for Service {
         let handle = tokio::runtime::Handle::current();
         // Inference is CPU-bound: run the whole session on a blocking thread.
         tokio::task::spawn_blocking(move || {
+            let _permit = permit;
             let mut ctl = TaskController::with_subtasks(cfg.subtasks.clone(), cfg.controller, cfg.push);
             loop {
                 let msg = match handle.block_on(inbound.message()) {
@@ -171,10 +275,17 @@ fn step(
     cfg: &ServerConfig,
 ) -> Result<proto::Decision, Status> {
     if !msg.subtask_override.is_empty() {
-        let id: SubtaskId = msg
-            .subtask_override
-            .parse()
-            .map_err(|e| Status::invalid_argument(format!("observation.subtask_override: {e}")))?;
+        let id: SubtaskId = msg.subtask_override.parse().map_err(|_| {
+            Status::invalid_argument(format!(
+                "observation.subtask_override: unknown subtask {}; this server runs: {}",
+                echo_client_text(&msg.subtask_override),
+                cfg.subtasks
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
         if ctl.current() != Some(id) && !ctl.jump_to(id) {
             return Err(Status::invalid_argument(format!(
                 "observation.subtask_override: {id} is not one of this server's subtasks"
@@ -191,36 +302,40 @@ fn step(
     }
 }
 
-/// Binds `addr` and serves until `shutdown` resolves.
+/// Binds `addr` and serves until `shutdown` resolves. Refuses, before binding, a configuration
+/// that fails [`ServerConfig::check`].
 pub async fn serve(
     addr: SocketAddr,
     config: ServerConfig,
     factory: impl ProviderFactory,
     shutdown: impl std::future::Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
-    if !addr.ip().is_loopback() && config.token.is_none() {
-        return Err(ServeError::NotLoopback { addr });
-    }
+    config.check(addr)?;
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|source| ServeError::Io { addr, source })?;
     serve_with_listener(listener, config, factory, shutdown).await
 }
 
-/// Serves on an already bound listener (tests bind port 0 and read the port back).
+/// Serves on an already bound listener (tests bind port 0 and read the port back). The same checks
+/// as [`serve`] apply, to the listener's address.
 pub async fn serve_with_listener(
     listener: tokio::net::TcpListener,
     config: ServerConfig,
     factory: impl ProviderFactory,
     shutdown: impl std::future::Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
+    let addr = listener.local_addr().map_err(|source| ServeError::Io {
+        addr: SocketAddr::from(([0, 0, 0, 0], 0)),
+        source,
+    })?;
+    config.check(addr)?;
     let max = config.max_message_bytes;
-    let svc = policy_server::PolicyServer::new(Service {
-        config,
-        factory: Arc::new(factory),
-    })
-    .max_decoding_message_size(max)
-    .max_encoding_message_size(max);
+    let http2_streams =
+        u32::try_from(config.max_streams.saturating_add(HTTP2_STREAM_HEADROOM)).unwrap_or(u32::MAX);
+    let svc = policy_server::PolicyServer::new(Service::new(config, Arc::new(factory)))
+        .max_decoding_message_size(max)
+        .max_encoding_message_size(max);
     // One small message per 5 Hz tick each way: without TCP_NODELAY, Nagle + delayed ACK added
     // ~40 ms to every decision on loopback (measured with `gcda bench control`).
     let incoming = TcpListenerStream::new(listener).map(|conn| {
@@ -229,6 +344,8 @@ pub async fn serve_with_listener(
         })
     });
     tonic::transport::Server::builder()
+        .max_concurrent_streams(http2_streams)
+        .http2_keepalive_interval(Some(HTTP2_KEEPALIVE_INTERVAL))
         .add_service(svc)
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await?;

@@ -237,7 +237,7 @@ fn malformed_observations_get_a_status_not_a_crash() {
 fn token_is_enforced_and_open_addresses_need_one() {
     let robot = PointRobot::new(0.0);
     let mut cfg = config();
-    cfg.token = Some("s3cret".into());
+    cfg.token = Some("s3cret-s3cret-s3cret".into());
     let (rt, addr) = start(cfg, robot.seen.clone(), Duration::ZERO);
     rt.block_on(async {
         let mut client = PolicyClient::connect(format!("http://{addr}")).await.unwrap();
@@ -245,7 +245,7 @@ fn token_is_enforced_and_open_addresses_need_one() {
         assert_eq!(err.code(), tonic::Code::Unauthenticated);
         let mut req = tonic::Request::new(proto::InfoRequest {});
         req.metadata_mut()
-            .insert("authorization", "Bearer s3cret".parse().unwrap());
+            .insert("authorization", "Bearer s3cret-s3cret-s3cret".parse().unwrap());
         assert!(client.info(req).await.is_ok());
         let open: SocketAddr = "0.0.0.0:0".parse().unwrap();
         let factory = || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {

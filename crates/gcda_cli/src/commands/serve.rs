@@ -5,7 +5,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use gcda_policy::deploy::TrainedProvider;
 use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider};
-use gcda_server::{ServerConfig, serve};
+use gcda_server::{DEFAULT_MAX_STREAMS, ServerConfig, serve};
 use gcda_types::TaskId;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -25,16 +25,40 @@ pub struct ServeArgs {
     /// Address to listen on. Anything but loopback needs --token.
     #[arg(long, default_value = "127.0.0.1:50051")]
     pub listen: SocketAddr,
-    /// Shared token clients must send as `authorization: Bearer <token>`.
-    #[arg(long, env = "GCDA_TOKEN")]
+    /// Shared token clients must send as `authorization: Bearer <token>`: at least 16 printable
+    /// ASCII characters, no whitespace (e.g. `openssl rand -hex 32`). Prefer GCDA_TOKEN over the
+    /// flag, which other users of the host can see in the process list.
+    #[arg(long, env = "GCDA_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Most Control streams served at once (at least 1); each stream loads its own copy of the
+    /// networks, so this bounds the server's memory. Further streams get RESOURCE_EXHAUSTED.
+    #[arg(long, default_value_t = DEFAULT_MAX_STREAMS, value_parser = parse_max_streams)]
+    pub max_streams: usize,
     /// Camera preset of the robot's images.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
 }
 
+fn parse_max_streams(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1 (0 would refuse every Control stream)".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("not a whole number: {e}")),
+    }
+}
+
 /// Runs `gcda serve` until killed.
 pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
+    let mut config = ServerConfig::new(
+        args.task.name(),
+        Vec::new(),
+        ControllerConfig::for_preset(args.preset.preset()),
+    );
+    config.token = args.token.clone();
+    config.max_streams = args.max_streams;
+    // A weak token, an open address without one or no streams at all: refuse before the (slow)
+    // model loading, with the server's own rules.
+    config.check(args.listen)?;
     let device = gcda_nn::cpu_device();
     // Load once up front so a bad run directory fails here, not on the first stream.
     let provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
@@ -50,12 +74,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     if subtasks.is_empty() {
         bail!("none of the runs is a subtask of task `{}`", args.task.name());
     }
-    let mut config = ServerConfig::new(
-        args.task.name(),
-        subtasks.clone(),
-        ControllerConfig::for_preset(args.preset.preset()),
-    );
-    config.token = args.token.clone();
+    config.subtasks = subtasks.clone();
     let models = args.models.clone();
     let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
         TrainedProvider::load(&models, &gcda_nn::cpu_device())
@@ -63,7 +82,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             .map_err(|e| PolicyError::new("provider", e.to_string()))
     };
     eprintln!(
-        "serving {} ({}) on {}{}",
+        "serving {} ({}) on {}{}, at most {} streams",
         args.task.name(),
         subtasks.iter().map(|s| s.name()).collect::<Vec<_>>().join(" -> "),
         args.listen,
@@ -71,7 +90,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             " (token required)"
         } else {
             ""
-        }
+        },
+        args.max_streams
     );
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     rt.block_on(serve(args.listen, config, factory, std::future::pending()))?;
