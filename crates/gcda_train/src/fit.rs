@@ -48,10 +48,14 @@ pub struct FitState {
     pub epochs: usize,
     /// Optimiser steps taken.
     pub steps: u64,
-    /// Epoch of the best validation loss (the `best` checkpoint).
+    /// Epoch of the best validation value of `best_metric` (the `best` checkpoint).
     pub best_epoch: usize,
-    /// Best validation loss.
+    /// That best value (the field keeps its name so older run directories resume).
     pub best_val_loss: f64,
+    /// The validation metric the best epoch is chosen on ([`crate::jobs::Job::selection_metric`];
+    /// `loss` for runs written before it was recorded).
+    #[serde(default = "loss_metric")]
+    pub best_metric: String,
     /// Validation metrics of the last epoch.
     pub last_val: Vec<(String, f64)>,
     /// Validation metrics of the best epoch.
@@ -62,6 +66,10 @@ pub struct FitState {
     pub val_samples: usize,
     /// Wall-clock seconds spent training (all invocations).
     pub seconds: f64,
+}
+
+fn loss_metric() -> String {
+    "loss".into()
 }
 
 impl FitState {
@@ -197,6 +205,7 @@ pub fn fit<J: Job>(
                 steps: 0,
                 best_epoch: 0,
                 best_val_loss: f64::INFINITY,
+                best_metric: job.selection_metric().to_string(),
                 last_val: vec![],
                 best_val: vec![],
                 train_samples: train.len(),
@@ -286,8 +295,12 @@ pub fn fit<J: Job>(
         write_atomic(&optim_path, &opt_bytes)?;
         state.epochs_done = epoch;
         state.last_val = metric_map(&val_metrics);
-        if val_loss < state.best_val_loss || state.best_epoch == 0 {
-            state.best_val_loss = val_loss;
+        let selected = val_metrics
+            .iter()
+            .find(|(k, _)| *k == state.best_metric)
+            .map_or(val_loss, |(_, v)| *v);
+        if selected < state.best_val_loss || state.best_epoch == 0 {
+            state.best_val_loss = selected;
             state.best_epoch = epoch;
             state.best_val = state.last_val.clone();
             job.save(&model, &best)?;
@@ -308,8 +321,8 @@ pub fn fit<J: Job>(
         }
     }
     bar.finish_with_message(format!(
-        "{} epochs, best val loss {:.4} (epoch {})",
-        cfg.epochs, state.best_val_loss, state.best_epoch
+        "{} epochs, best val {} {:.4} (epoch {})",
+        cfg.epochs, state.best_metric, state.best_val_loss, state.best_epoch
     ));
     Ok(FitEnd::Finished(state))
 }

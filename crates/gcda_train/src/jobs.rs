@@ -59,6 +59,12 @@ pub trait Job: Send + Sync {
     /// Validation metrics over `batches` with a validation-mode model; must include `loss`.
     fn evaluate(&self, model: &Self::Model, batches: &[HostBatch], device: &Device) -> Result<Metrics>;
 
+    /// The validation metric (lower is better) whose best epoch becomes the `best` checkpoint;
+    /// `loss` unless a job knows a figure that predicts closed-loop success better.
+    fn selection_metric(&self) -> &'static str {
+        "loss"
+    }
+
     /// Saves the weights and config.
     fn save(&self, model: &Self::Model, path: &Path) -> Result<()> {
         gcda_nn::checkpoint::save(model, self.config(), path).map_err(nn)
@@ -115,6 +121,20 @@ fn arm_xyz_mm(
     d: usize,
     arm: ArmSide,
 ) -> Result<Vec<f64>> {
+    Ok(arm_offsets_mm(pred, target, norm, d, arm)?
+        .iter()
+        .map(|o| o.iter().map(|v| v * v).sum::<f64>().sqrt())
+        .collect())
+}
+
+/// Per row, prediction minus target of `arm`'s position (world x, y, z), millimetres.
+fn arm_offsets_mm(
+    pred: &[f32],
+    target: &[f32],
+    norm: &gcda_nn::norm::Normalizer,
+    d: usize,
+    arm: ArmSide,
+) -> Result<Vec<[f64; 3]>> {
     let at = match arm {
         ArmSide::Left => 0,
         ArmSide::Right => d / 2,
@@ -124,8 +144,7 @@ fn arm_xyz_mm(
         .map(|(p, t)| {
             let p = norm.denormalize_row(p).map_err(nn)?;
             let t = norm.denormalize_row(t).map_err(nn)?;
-            let e: f64 = (at..at + 3).map(|k| f64::from(p[k] - t[k]).powi(2)).sum();
-            Ok(e.sqrt() * 1000.0)
+            Ok(std::array::from_fn(|k| f64::from(p[at + k] - t[at + k]) * 1000.0))
         })
         .collect()
 }
@@ -293,6 +312,19 @@ impl Job for GlobalJob {
             parts: parts.parts,
         })
     }
+    /// The acting arm's goal error, where the network predicts a goal (paper-silent: it does not
+    /// say how checkpoints were chosen). Measured on GraspBanana (2,000 demonstrations, `sim`, 50
+    /// unseen scenes): the validation loss was lowest at epoch 3 of 8 (goal error 8.0 mm) while the
+    /// goal error kept falling to 6.1 mm at epoch 8; closed loop, epoch 3 succeeded in 32/50 and
+    /// epoch 8 in 42/50. The loss is dominated by normalised dimensions that do not decide success
+    /// (the idle arm, orientation encodings at their noise floor).
+    fn selection_metric(&self) -> &'static str {
+        if self.cfg.goal_conditioned && self.cfg.output == GlobalOutputKind::Trajectory {
+            "goal_error_mm"
+        } else {
+            "loss"
+        }
+    }
     fn evaluate(&self, model: &GlobalActionNet, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
         let mut m = Mean::new();
         for b in batches {
@@ -305,9 +337,18 @@ impl Job for GlobalJob {
             // Free-running (predicted length) outputs, as at test time.
             let out = self.forward(model, b, device, false)?;
             if let Some(goal) = out.goal {
+                // Over all frames and at t = 0, where the runtime plans; height apart, the axis
+                // with the least room (GraspBanana: 2 mm too low meets the table).
                 let g = to_vec("goal", goal).map_err(nn)?;
-                for e in arm_xyz_mm(&g, &b.goal, &self.norms.state, 20, self.arm)? {
+                let offsets = arm_offsets_mm(&g, &b.goal, &self.norms.state, 20, self.arm)?;
+                for (row, o) in offsets.iter().enumerate() {
+                    let e = o.iter().map(|v| v * v).sum::<f64>().sqrt();
                     m.add("goal_error_mm", e, 1.0);
+                    m.add("goal_error_z_mm", o[2].abs(), 1.0);
+                    if b.frames.get(row) == Some(&0) {
+                        m.add("goal_error_t0_mm", e, 1.0);
+                        m.add("goal_error_z_t0_mm", o[2].abs(), 1.0);
+                    }
                 }
             }
             if let Some(len) = out.length {

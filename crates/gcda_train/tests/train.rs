@@ -121,6 +121,38 @@ fn same_seed_same_weights_and_a_stopped_run_resumes_to_the_same_end() {
     assert_eq!(csv, csv_b, "metrics of the resumed run differ");
 }
 
+/// The global network's best checkpoint is its epoch of lowest validation goal error (what
+/// predicted closed-loop success on GraspBanana), the other networks' their lowest loss; the
+/// choice is recorded in `state.json`.
+#[test]
+fn the_global_best_checkpoint_is_chosen_on_the_goal_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    train(&options(
+        &tmp.path().join("g"),
+        &[NetworkKind::Global, NetworkKind::Atc],
+        3,
+    ))
+    .unwrap();
+    let state = |net: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(tmp.path().join(format!("g/models/{net}/state.json"))).unwrap())
+            .unwrap()
+    };
+    let csv_path = tmp.path().join("g/metrics.csv");
+    let log =
+        gcda_train::MetricsLog::from_csv(&csv_path, &std::fs::read_to_string(&csv_path).unwrap()).unwrap();
+    let argmin = |net: &str, metric: &str| {
+        let s = log.series(net, "val", metric);
+        assert_eq!(s.len(), 3, "{net} {metric}: {s:?}");
+        s.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0 as u64
+    };
+    let g = state("global");
+    assert_eq!(g["best_metric"], "goal_error_mm");
+    assert_eq!(g["best_epoch"].as_u64(), Some(argmin("global", "goal_error_mm")));
+    let a = state("atc");
+    assert_eq!(a["best_metric"], "loss");
+    assert_eq!(a["best_epoch"].as_u64(), Some(argmin("atc", "loss")));
+}
+
 #[test]
 fn clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
