@@ -68,11 +68,6 @@ impl Replay {
         }
     }
 
-    /// Number of recorded frames.
-    pub fn frames(&self) -> usize {
-        self.states.len()
-    }
-
     fn tick(&self) -> usize {
         self.calls.saturating_sub(1).min(self.last())
     }

@@ -879,10 +879,6 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
 
 /// Moves one hand (gripper closed into a paddle, tool down) against the bowl's outer wall on
 /// its side, at 40 % of the wall height; the other hand holds still.
-/// Where on the bowl's wall a Support* hand touches, as a fraction of the wall's height (drawn per
-/// demonstration).
-const SUPPORT_HEIGHT_FRAC: std::ops::Range<f32> = 0.35..0.55;
-
 struct SupportExpert {
     side: ArmSide,
     phase: Phase,
@@ -989,7 +985,7 @@ fn setup_support(side: ArmSide, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup
     let xy = [rng.random_range(-0.05..0.06), rng.random_range(0.04..0.16)];
     let radius = rng.random_range(0.06..0.08);
     let height = rng.random_range(0.05..0.07);
-    let height_frac = rng.random_range(SUPPORT_HEIGHT_FRAC);
+    let height_frac = rng.random_range(0.35..0.55);
     let park = |s: ArmSide| match s {
         ArmSide::Left => [-0.32, -0.05, 0.30],
         ArmSide::Right => [0.32, -0.05, 0.30],

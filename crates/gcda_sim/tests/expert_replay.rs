@@ -66,11 +66,18 @@ fn replay(task: TaskId, subtask: SubtaskId, seed: u64) -> Result<(f32, f32, usiz
     Ok((expert.score, scored, result.ticks, frames))
 }
 
-/// Three scenes per subtask; each subtask's expert must succeed in at least one of them, so the
-/// comparison covers a success. Reach* may disagree in one (see the module doc).
-fn check(task: TaskId, subtasks: &[SubtaskId]) -> Result<(), String> {
+/// Three scenes for every learned subtask of `task`; each subtask's expert must succeed in at
+/// least one of them, so the comparison covers a success. Reach* may disagree in one (see the
+/// module doc).
+fn check(task: TaskId) -> Result<(), String> {
     let mut failed = vec![];
-    for &s in subtasks {
+    let learned = task
+        .spec()
+        .subtasks
+        .iter()
+        .copied()
+        .filter(|s| !s.spec().is_hand_crafted());
+    for s in learned {
         let contact_knife_edge = matches!(s, SubtaskId::ReachRight | SubtaskId::ReachLeft);
         let mut disagreements = vec![];
         let mut expert_successes = 0;
@@ -101,27 +108,11 @@ fn check(task: TaskId, subtasks: &[SubtaskId]) -> Result<(), String> {
 
 #[test]
 fn replayed_banana_demonstrations_score_what_the_expert_scored() {
-    use SubtaskId::*;
-    check(
-        TaskId::Banana,
-        &[
-            GraspBanana,
-            PickUp,
-            GraspNeck,
-            PeelNeck,
-            ReachRight,
-            PeelRight,
-            Reposition,
-            ReachLeft,
-            PeelLeft,
-        ],
-    )
-    .unwrap();
+    check(TaskId::Banana).unwrap();
 }
 
 #[test]
 fn replayed_pick_coin_and_bowl_demonstrations_score_what_the_expert_scored() {
-    use SubtaskId::*;
-    check(TaskId::PickCoin, &[PickCoin]).unwrap();
-    check(TaskId::MoveBowl, &[SupportRight, SupportLeft, Move]).unwrap();
+    check(TaskId::PickCoin).unwrap();
+    check(TaskId::MoveBowl).unwrap();
 }

@@ -123,8 +123,13 @@ fn arm_xyz_mm(
 ) -> Result<Vec<f64>> {
     Ok(arm_offsets_mm(pred, target, norm, d, arm)?
         .iter()
-        .map(|o| o.iter().map(|v| v * v).sum::<f64>().sqrt())
+        .map(length_mm)
         .collect())
+}
+
+/// The length of an offset from [`arm_offsets_mm`].
+fn length_mm(o: &[f64; 3]) -> f64 {
+    o.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
 /// Per row, prediction minus target of `arm`'s position (world x, y, z), millimetres.
@@ -338,11 +343,11 @@ impl Job for GlobalJob {
             let out = self.forward(model, b, device, false)?;
             if let Some(goal) = out.goal {
                 // Over all frames and at t = 0, where the runtime plans; height apart, the axis
-                // with the least room (GraspBanana: 2 mm too low meets the table).
+                // with the least room (GraspBanana: 8 mm too low, the fingers meet the table).
                 let g = to_vec("goal", goal).map_err(nn)?;
                 let offsets = arm_offsets_mm(&g, &b.goal, &self.norms.state, 20, self.arm)?;
                 for (row, o) in offsets.iter().enumerate() {
-                    let e = o.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    let e = length_mm(o);
                     m.add("goal_error_mm", e, 1.0);
                     m.add("goal_error_z_mm", o[2].abs(), 1.0);
                     if b.frames.get(row) == Some(&0) {

@@ -570,17 +570,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use SubtaskId::*;
 
     #[test]
     fn wilson_intervals_match_the_textbook_values() {
-        let r = |k, n| super::wilson_interval(k, n).map(|v| (v * 1000.0).round() / 1000.0);
+        let r = |k, n| wilson_interval(k, n).map(|v| (v * 1000.0).round() / 1000.0);
         assert_eq!(r(15, 20), [0.531, 0.888]);
         assert_eq!(r(0, 20), [0.0, 0.161]);
         assert_eq!(r(20, 20), [0.839, 1.0]);
-        assert_eq!(super::wilson_interval(0, 0), [0.0, 1.0]);
+        assert_eq!(wilson_interval(0, 0), [0.0, 1.0]);
     }
-    use super::*;
-    use SubtaskId::*;
 
     #[test]
     fn a_run_spans_the_first_to_the_last_trained_subtask_with_push_between() {

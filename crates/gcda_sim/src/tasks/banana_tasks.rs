@@ -81,8 +81,6 @@ struct TableBanana {
     grasp_s_m: f32,
 }
 
-/// The grasp point, the unit direction along the banana towards the neck (horizontal part) and
-/// the banana's radius there, world frame.
 /// GraspBanana's grasp point (where its operator looks): on the axis of the banana on the table,
 /// [`GRASP_FRACTION`] of its length from its base.
 pub(super) fn grasp_look(world: &World) -> Option<Vector> {
@@ -94,6 +92,8 @@ pub(super) fn grasp_look(world: &World) -> Option<Vector> {
 /// Where along the banana GraspBanana's left hand grasps it, as a fraction of its length.
 const GRASP_FRACTION: f32 = 0.25;
 
+/// The grasp point, the unit direction along the banana towards the neck (horizontal part) and
+/// the banana's radius there, world frame.
 fn grasp_point(world: &World, s_m: f32) -> (Vector, Vector, f32) {
     let Some(b) = world.scene.banana.as_ref() else {
         return (Vector::ZERO, Vector::X, 0.015);
