@@ -57,6 +57,8 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::PickCoin).with_epochs(1)),
         progress: false,
         stop_after: None,
+        goal_statistics: Default::default(),
+        augment: Default::default(),
     })
     .unwrap();
     let names: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();

@@ -259,6 +259,10 @@ pub struct Info {
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
 
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
 fn default_data_mb() -> u64 {
     100
 }
@@ -290,8 +294,14 @@ pub struct GcdaMeta {
     pub preset: Option<String>,
     /// Raw camera resolution `[width, height]` the gaze is expressed in, if known.
     pub raw_size: Option<[u32; 2]>,
-    /// Fovea crop `[width, height]`, when the fovea columns exist.
+    /// Fovea crop `[width, height]` the networks see, when the fovea columns exist.
     pub fovea_size: Option<[u32; 2]>,
+    /// Raw pixels recorded around the fovea crop on every side: the fovea columns hold
+    /// `(width + 2 margin) x (height + 2 margin)` windows centred where the crop is, so a trainer
+    /// can move the crop by up to `margin` (the predicted gaze at run time is never where the
+    /// operator looked). 0 (absent in the file): the columns hold the crop itself.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fovea_margin: u32,
     /// Episodes per data file the writer uses (one flush = one data file).
     pub episodes_per_file: usize,
     /// Frames per parquet row group (random access decodes one row group).

@@ -83,8 +83,10 @@ pub struct DatasetConfig {
     pub image_kind: ImageKind,
     /// Size of the left/right images.
     pub image_size: Resolution,
-    /// Size of the fovea crops; `None`: no fovea columns.
+    /// Size of the fovea crops the networks see; `None`: no fovea columns.
     pub fovea_size: Option<Resolution>,
+    /// Raw pixels recorded around each fovea crop on every side ([`crate::GcdaMeta::fovea_margin`]).
+    pub fovea_margin: u32,
     /// Vision preset name, if any.
     pub preset: Option<String>,
     /// Raw camera resolution the gaze is expressed in, if known.
@@ -104,9 +106,16 @@ impl DatasetConfig {
                 ImageKind::Raw => preset.raw,
             },
             fovea_size: with_fovea.then_some(preset.fovea),
+            fovea_margin: 0,
             preset: Some(preset.name.to_string()),
             raw_size: Some(preset.raw),
         }
+    }
+
+    /// The size of the stored fovea windows: the crop plus the margin on every side.
+    pub fn fovea_stored_size(&self) -> Option<Resolution> {
+        self.fovea_size
+            .map(|r| Resolution::new(r.width + 2 * self.fovea_margin, r.height + 2 * self.fovea_margin))
     }
 
     /// The LeRobot features of this config, in column order.
@@ -120,7 +129,7 @@ impl DatasetConfig {
             col::IMAGE_RIGHT,
             FeatureSpec::image(self.image_size.width, self.image_size.height),
         );
-        if let Some(fv) = self.fovea_size {
+        if let Some(fv) = self.fovea_stored_size() {
             f.insert(col::FOVEA_LEFT, FeatureSpec::image(fv.width, fv.height));
             f.insert(col::FOVEA_RIGHT, FeatureSpec::image(fv.width, fv.height));
         }
@@ -163,6 +172,7 @@ impl DatasetConfig {
             image_kind: g.image_kind,
             image_size: Resolution::new(w, h),
             fovea_size: g.fovea_size.map(|[w, h]| Resolution::new(w, h)),
+            fovea_margin: g.fovea_margin,
             preset: g.preset.clone(),
             raw_size: g.raw_size.map(|[w, h]| Resolution::new(w, h)),
         })
@@ -351,6 +361,7 @@ impl DatasetWriter {
         let w = Self::open_append(root, options)?;
         let same = w.config.image_size == config.image_size
             && w.config.fovea_size == config.fovea_size
+            && w.config.fovea_margin == config.fovea_margin
             && w.config.image_kind == config.image_kind
             && w.config.fps == config.fps;
         if !same {
@@ -498,7 +509,7 @@ impl DatasetWriter {
         for (f, fr) in ep.frames.iter().enumerate() {
             size(&fr.images.left, self.config.image_size, col::IMAGE_LEFT, f)?;
             size(&fr.images.right, self.config.image_size, col::IMAGE_RIGHT, f)?;
-            match (&fr.fovea, self.config.fovea_size) {
+            match (&fr.fovea, self.config.fovea_stored_size()) {
                 (Some(fv), Some(want)) => {
                     size(&fv.left, want, col::FOVEA_LEFT, f)?;
                     size(&fv.right, want, col::FOVEA_RIGHT, f)?;
@@ -863,6 +874,7 @@ impl DatasetWriter {
             preset: self.config.preset.clone(),
             raw_size: self.config.raw_size.map(|r| [r.width, r.height]),
             fovea_size: self.config.fovea_size.map(|r| [r.width, r.height]),
+            fovea_margin: self.config.fovea_margin,
             episodes_per_file: self.options.episodes_per_file,
             rows_per_group: self.options.rows_per_group,
             writer: format!("gcda_data {}", env!("CARGO_PKG_VERSION")),

@@ -272,3 +272,57 @@ fn writer_rejects_bad_episodes_with_named_fields() {
         Err(DataError::Conflict { .. })
     ));
 }
+
+/// A fovea margin: the fovea columns hold the crop with the margin around it, `meta/gcda.json`
+/// the crop size and the margin; frames of the crop's size alone are refused, and so is appending
+/// with another margin.
+#[test]
+fn a_fovea_margin_is_stored_around_the_crop_and_kept_on_append() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    let margin = 4;
+    let mut config = small_config();
+    config.fovea_margin = margin;
+    let crop = config.fovea_size.unwrap();
+    let stored = gcda_types::Resolution::new(crop.width + 2 * margin, crop.height + 2 * margin);
+    assert_eq!(config.fovea_stored_size(), Some(stored));
+    let synth = gcda_data::synth::SynthConfig {
+        fovea: Some(stored),
+        ..small_synth()
+    };
+    let ep = gcda_data::synth::episode(3, 6, &synth);
+    let mut w = gcda_data::DatasetWriter::create(&root, config.clone(), WriterOptions::default()).unwrap();
+    let e = w
+        .append_episode(&episodes(1, 0).remove(0))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(col::FOVEA_LEFT) && e.contains("16x12"), "{e}");
+    w.append_episode(&ep).unwrap();
+    w.finish().unwrap();
+
+    let ds = Dataset::open(&root).unwrap();
+    let meta = ds.gcda_meta().unwrap();
+    assert_eq!(meta.fovea_size, Some([crop.width, crop.height]));
+    assert_eq!(meta.fovea_margin, margin);
+    assert_eq!(
+        ds.info()
+            .features
+            .get(col::FOVEA_LEFT)
+            .and_then(|f| f.image_size()),
+        Some((stored.width, stored.height))
+    );
+    assert_eq!(ds.read_episode(0).unwrap().frames[2].fovea, ep.frames[2].fovea);
+    let report = validate(&root).unwrap();
+    assert!(report.gcda_issues.is_empty(), "{:?}", report.gcda_issues);
+    assert_eq!(
+        gcda_data::DatasetConfig::from_dataset(&ds).unwrap().fovea_margin,
+        margin
+    );
+
+    let mut other = config;
+    other.fovea_margin = 0;
+    assert!(matches!(
+        gcda_data::DatasetWriter::create_or_append(&root, other, WriterOptions::default()),
+        Err(DataError::Conflict { .. })
+    ));
+}

@@ -17,8 +17,14 @@ pub const NORMALIZERS_FILE: &str = "normalizers.json";
 /// Normalisation statistics of a subtask's training split.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalizers {
-    /// `s_t` (also the goal `s_T` and the trajectory states). Std floor 1e-3 (1 mm; 0.001 in cos/sin).
+    /// `s_t` (also the trajectory states, and the goal `s_T` where [`Normalizers::goal`] is
+    /// absent). Std floor 1e-3 (1 mm; 0.001 in cos/sin).
     pub state: Normalizer,
+    /// The global network's goal `s_T`, fitted over the goal of every acting frame (see
+    /// `gcda_train::GoalStatistics`). Absent in run directories written before it existed: their
+    /// goals were normalised with [`Normalizers::state`], which [`Normalizers::goal`] then returns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<Normalizer>,
     /// `a_t` on the frames `t < T`. Std floor 1e-4 (0.1 mm per step).
     pub action: Normalizer,
     /// `s_T - s_t` on the local frames. Std floor 1e-3.
@@ -28,6 +34,13 @@ pub struct Normalizers {
     /// Gaze pixels -> `[-1, 1]` (mean = std = half the raw size): the gaze input of the global
     /// network, the same map the gaze predictor's mixture lives in.
     pub gaze: Normalizer,
+}
+
+impl Normalizers {
+    /// The statistics the goal `s_T` is normalised with.
+    pub fn goal(&self) -> &Normalizer {
+        self.goal.as_ref().unwrap_or(&self.state)
+    }
 }
 
 /// The best checkpoint of network `name` in run directory `run`.
@@ -105,4 +118,32 @@ pub struct PolicyManifest {
     pub method: crate::Method,
     /// Every network.
     pub networks: Vec<NetworkEntry>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_without_goal_statistics_normalises_its_goal_as_a_state() -> Result<(), String> {
+        let n = |m: f32| Normalizer::from_stats(vec![m; 2], vec![1.0; 2], 1e-3).map_err(|e| e.to_string());
+        let with = Normalizers {
+            state: n(0.0)?,
+            goal: Some(n(5.0)?),
+            action: n(0.0)?,
+            relative_goal: n(0.0)?,
+            force_torque: n(0.0)?,
+            gaze: n(0.0)?,
+        };
+        let json = serde_json::to_value(&with).map_err(|e| e.to_string())?;
+        assert_eq!(with.goal().mean, [5.0, 5.0]);
+        let mut legacy = json.clone();
+        legacy.as_object_mut().map(|o| o.remove("goal"));
+        let legacy: Normalizers = serde_json::from_value(legacy).map_err(|e| e.to_string())?;
+        assert_eq!(legacy.goal, None);
+        assert_eq!(legacy.goal(), &legacy.state);
+        let back: Normalizers = serde_json::from_value(json).map_err(|e| e.to_string())?;
+        assert_eq!(back, with);
+        Ok(())
+    }
 }

@@ -256,6 +256,7 @@ impl TrainedPolicy {
         let id = Normalizer::identity;
         let norms = Normalizers {
             state: id(20),
+            goal: None,
             action: id(14),
             relative_goal: id(20),
             force_torque: id(6),
@@ -348,7 +349,13 @@ impl TrainedPolicy {
             .map_err(|e| e.to_string())?;
         let denorm_state = |xs: &[f32]| self.norms.state.denormalize_row(xs).map_err(|e| e.to_string());
         let goal = match &out.goal {
-            Some(g) => Some(state_of(&denorm_state(&host("goal", g.clone())?)?)),
+            Some(g) => Some(state_of(
+                &self
+                    .norms
+                    .goal()
+                    .denormalize_row(&host("goal", g.clone())?)
+                    .map_err(|e| e.to_string())?,
+            )),
             None => None,
         };
         if let Some(action) = out.action {

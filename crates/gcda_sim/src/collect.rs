@@ -14,7 +14,7 @@
 
 use crate::error::SimError;
 use crate::gaze::{EyeTracker, EyeTrackerConfig};
-use crate::render::{RenderOptions, render_fovea, render_global_as_runtime};
+use crate::render::{RenderOptions, render_fovea, render_fovea_with_margin, render_global_as_runtime};
 use crate::tasks::{self, TaskConfig};
 use crate::world::World;
 use gcda_data::{Episode, EpisodeMeta, Frame};
@@ -36,6 +36,8 @@ pub struct CollectConfig {
     pub eye: EyeTrackerConfig,
     /// Render images (off: frames carry 0x0 images and no fovea; for fast expert statistics).
     pub images: bool,
+    /// Raw pixels recorded around the fovea crop on every side (`gcda_data::GcdaMeta::fovea_margin`).
+    pub fovea_margin: u32,
 }
 
 impl CollectConfig {
@@ -48,6 +50,7 @@ impl CollectConfig {
             render: RenderOptions::default(),
             eye: EyeTrackerConfig::default(),
             images: true,
+            fovea_margin: 0,
         }
     }
 }
@@ -174,11 +177,12 @@ pub fn run_episode(
         let (images, fovea) = if cfg.images {
             (
                 render_global_as_runtime(&world.physics, &world.rig, &preset, &cfg.render),
-                Some(render_fovea(
+                Some(render_fovea_with_margin(
                     &world.physics,
                     &world.rig,
                     &preset,
                     &gaze,
+                    cfg.fovea_margin,
                     &cfg.render,
                 )),
             )

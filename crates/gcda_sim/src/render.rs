@@ -728,14 +728,31 @@ pub fn render_fovea(
     gaze: &Gaze,
     opts: &RenderOptions,
 ) -> StereoImage {
+    render_fovea_with_margin(world, rig, preset, gaze, 0, opts)
+}
+
+/// The foveated windows with `margin` more raw pixels on every side (what a dataset with
+/// `fovea_margin` records: the crop at the gaze is the window's centre, and a trainer can move it
+/// by up to `margin`). The margin is rendered even where it reaches past the raw frame's edge
+/// (the ray caster has no frame), so the crop's position inside the window never depends on
+/// where the gaze is.
+pub fn render_fovea_with_margin(
+    world: &PhysicsWorld,
+    rig: &StereoRig,
+    preset: &VisionPreset,
+    gaze: &Gaze,
+    margin: u32,
+    opts: &RenderOptions,
+) -> StereoImage {
     let centres = Bimanual::new(gaze.left_px, gaze.right_px);
+    let size = Resolution::new(preset.fovea.width + 2 * margin, preset.fovea.height + 2 * margin);
     rig.eyes.map(|side, cam| {
         let o = preset.fovea_origin_px(*centres.get(side));
         render_window(
             world,
             &cam,
-            [o[0] as f32, o[1] as f32],
-            preset.fovea,
+            [o[0] as f32 - margin as f32, o[1] as f32 - margin as f32],
+            size,
             1.0,
             1,
             opts,

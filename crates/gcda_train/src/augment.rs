@@ -34,6 +34,16 @@ pub struct AugmentConfig {
     pub erase_area: [f32; 2],
     /// Aspect ratio (height / width) of the erased rectangle, `[min, max]`, sampled log-uniformly.
     pub erase_aspect: [f32; 2],
+    /// Crop-position shift of the foveated image, standard deviation per axis in raw pixels, clamped
+    /// to the dataset's `fovea_margin` (without a margin there is nothing to shift into). Paper-
+    /// silent, our addition: the training foveae are centred on the recorded gaze, the run-time
+    /// ones on the predicted gaze, which is off by ~12 px at GraspBanana's planning tick (the
+    /// closed-loop figures in `docs/benchmarks.md`). Shifting the crop, and the gaze input by the
+    /// same pixels, shows the action networks targets off the fovea's centre. One shift for both
+    /// eyes (an error of the gazed 3-D point parallel to the image plane). 0 in manifests written
+    /// before it existed.
+    #[serde(default)]
+    pub crop_shift_px: f32,
 }
 
 impl Default for AugmentConfig {
@@ -46,6 +56,7 @@ impl Default for AugmentConfig {
             erase_prob: 0.5,
             erase_area: [0.02, 0.33],
             erase_aspect: [0.3, 3.3],
+            crop_shift_px: 8.0,
         }
     }
 }
@@ -61,8 +72,26 @@ impl AugmentConfig {
             erase_prob: 0.0,
             erase_area: [0.0, 0.0],
             erase_aspect: [1.0, 1.0],
+            crop_shift_px: 0.0,
         }
     }
+}
+
+/// The crop-position shift `[dx, dy]` (raw pixels, each within `±margin`) of the sample with
+/// augmentation seed `seed`: normal with standard deviation `std_px` per axis, rounded, clamped.
+pub fn crop_shift(std_px: f32, margin: usize, seed: u64) -> [i64; 2] {
+    if margin == 0 || std_px <= 0.0 {
+        return [0, 0];
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xc409_5b1f_7a11_e3d5);
+    let m = margin as f32;
+    let mut draw = || {
+        // Box-Muller: one normal draw from two uniforms.
+        let (u1, u2): (f32, f32) = (rng.random::<f32>().max(f32::MIN_POSITIVE), rng.random());
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+        (z * std_px).round().clamp(-m, m) as i64
+    };
+    [draw(), draw()]
 }
 
 /// The per-sample seed: a SplitMix64 mix of the run seed, the epoch and the sample index.

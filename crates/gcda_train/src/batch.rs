@@ -7,7 +7,7 @@
 //! order and every augmentation draw derive from `(run seed, network, epoch, sample)`, so a run
 //! resumed at epoch `k` sees exactly the batches an uninterrupted run sees.
 
-use crate::augment::{AugmentConfig, augment_stereo, sample_seed};
+use crate::augment::{AugmentConfig, augment_stereo, crop_shift, sample_seed};
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -17,6 +17,8 @@ use gcda_types::StereoImage;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
@@ -42,8 +44,51 @@ fn moments(rows: impl Iterator<Item = Vec<f32>>, d: usize) -> (Vec<f32>, Vec<f32
     (mean.into_iter().map(|m| m as f32).collect(), std)
 }
 
+/// Which statistics normalise the global network's goal target `s_T` (paper-silent).
+///
+/// The goal is the state the demonstration ends in, and the precision a subtask needs sits in
+/// dimensions the ending states hardly vary in: GraspBanana closes its left hand on the table at
+/// nearly the same height in every scene (the goal's height spreads by millimetres), while the
+/// hand's height over all frames of an episode spreads by ~10 cm. Normalised with the statistics
+/// of all states, a 4 mm height error (a failed grasp, see `gcda bench tolerance`) costs
+/// 0.04^2 in the ℓ2 loss, next to unit-variance targets elsewhere: the loss does not see it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GoalStatistics {
+    /// The state's statistics over all frames, as every other state input and output (what run
+    /// directories written before this choice existed used).
+    AllFrames,
+    /// The goal's own statistics, over the goal of every acting frame (std floor 1 mm / 0.001, as
+    /// the state's), so each goal dimension's ℓ2 weight follows how much goals vary.
+    #[default]
+    GoalFrames,
+}
+
+impl std::str::FromStr for GoalStatistics {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "all-frames" => Ok(GoalStatistics::AllFrames),
+            "goal-frames" => Ok(GoalStatistics::GoalFrames),
+            other => Err(format!("`{other}`: expected `all-frames` or `goal-frames`")),
+        }
+    }
+}
+
+impl GoalStatistics {
+    /// The value of a run manifest written before the choice existed.
+    pub fn legacy() -> Self {
+        GoalStatistics::AllFrames
+    }
+}
+
 /// Normalisation statistics over the training episodes `episodes` (positions in `data.episodes`).
-pub fn fit_normalizers(data: &SubtaskData, episodes: &[usize]) -> Result<Normalizers> {
+pub fn fit_normalizers(
+    data: &SubtaskData,
+    episodes: &[usize],
+    goal_statistics: GoalStatistics,
+) -> Result<Normalizers> {
     let all = data.indices(episodes, |_| true);
     let acting = data.indices(episodes, |i| data.remaining(i) > 0);
     let local = data.indices(episodes, |i| {
@@ -69,6 +114,14 @@ pub fn fit_normalizers(data: &SubtaskData, episodes: &[usize]) -> Result<Normali
             1e-3,
             "state",
         )?,
+        goal: match goal_statistics {
+            GoalStatistics::AllFrames => None,
+            GoalStatistics::GoalFrames => Some(norm(
+                moments(acting.iter().map(|&i| data.goal(i).to_vec()), 20),
+                1e-3,
+                "goal",
+            )?),
+        },
         action: norm(
             moments(acting.iter().map(|&i| data.samples[i].action.to_vec()), 14),
             1e-4,
@@ -249,11 +302,12 @@ impl LoaderSpec {
         for (row, it) in items.iter().enumerate() {
             let data = &self.sources[it.source];
             let s = &data.samples[it.index];
-            let img = match self.image {
-                ImageSource::Fovea => &s.fovea,
-                ImageSource::Global => &s.global,
+            let (img, margin) = match self.image {
+                ImageSource::Fovea => (&s.fovea, data.fovea_margin),
+                ImageSource::Global => (&s.global, 0),
             };
-            if [img.left.width as usize, img.left.height as usize] != image_wh {
+            let stored = [image_wh[0] + 2 * margin, image_wh[1] + 2 * margin];
+            if [img.left.width as usize, img.left.height as usize] != stored {
                 return Err(TrainError::Invalid {
                     path: data.root.clone(),
                     field: format!(
@@ -261,31 +315,55 @@ impl LoaderSpec {
                         data.episodes[s.episode].dataset_index, s.t
                     ),
                     message: format!(
-                        "{}x{}, expected {}x{}",
-                        img.left.width, img.left.height, image_wh[0], image_wh[1]
+                        "{}x{}, expected {}x{}{}",
+                        img.left.width,
+                        img.left.height,
+                        stored[0],
+                        stored[1],
+                        if margin > 0 {
+                            format!(" (the crop and its {margin}-pixel margin)")
+                        } else {
+                            String::new()
+                        }
                     ),
                 });
             }
-            match seed {
-                Some((run, epoch)) => {
-                    let mut copy = img.clone();
-                    augment_stereo(
-                        &mut [&mut copy],
-                        &self.augment,
-                        sample_seed(run, epoch, (it.source as u64) << 32 | it.index as u64),
-                    );
+            let aug_seed =
+                seed.map(|(run, epoch)| sample_seed(run, epoch, (it.source as u64) << 32 | it.index as u64));
+            // The crop inside the stored window: its centre, moved by the crop shift in training.
+            let [dx, dy] = aug_seed.map_or([0, 0], |sd| crop_shift(self.augment.crop_shift_px, margin, sd));
+            let view = if margin > 0 {
+                let (x0, y0) = ((margin as i64 + dx) as u32, (margin as i64 + dy) as u32);
+                let (w, h) = (image_wh[0] as u32, image_wh[1] as u32);
+                Cow::Owned(StereoImage {
+                    left: img.left.crop(x0, y0, w, h),
+                    right: img.right.crop(x0, y0, w, h),
+                })
+            } else {
+                Cow::Borrowed(img)
+            };
+            match aug_seed {
+                Some(sd) => {
+                    let mut copy = view.into_owned();
+                    augment_stereo(&mut [&mut copy], &self.augment, sd);
                     push_image(&mut out.image, &copy);
                 }
-                None => push_image(&mut out.image, img),
+                None => push_image(&mut out.image, &view),
             }
+            // The gaze input follows the crop: a crop moved by (dx, dy) is the one a gaze that far
+            // from the recorded one would have taken.
+            let gaze: [f32; 4] = {
+                let (fx, fy) = (dx as f32, dy as f32);
+                [s.gaze[0] + fx, s.gaze[1] + fy, s.gaze[2] + fx, s.gaze[3] + fy]
+            };
             out.state.extend(norm(&n.state, &s.state)?);
-            out.gaze_px.extend_from_slice(&s.gaze);
-            out.gaze.extend(norm(&n.gaze, &s.gaze)?);
+            out.gaze_px.extend_from_slice(&gaze);
+            out.gaze.extend(norm(&n.gaze, &gaze)?);
             out.action.extend(norm(&n.action, &s.action)?);
             let goal = data.goal(it.index);
             let rel: Vec<f32> = goal.iter().zip(&s.state).map(|(a, b)| a - b).collect();
             out.relative_goal.extend(norm(&n.relative_goal, &rel)?);
-            out.goal.extend(norm(&n.state, goal)?);
+            out.goal.extend(norm(n.goal(), goal)?);
             let future = data.future(it.index);
             let len = future.len().min(self.max_len);
             out.lengths.push(len.max(1));

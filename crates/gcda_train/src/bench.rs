@@ -114,6 +114,7 @@ pub fn train_step_timings(preset: Preset, steps: usize) -> Result<Vec<StepTiming
     let id = |n| Normalizer::identity(n);
     let norms = Arc::new(Normalizers {
         state: id(20),
+        goal: None,
         action: id(14),
         relative_goal: id(20),
         force_torque: id(6),

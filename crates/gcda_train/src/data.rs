@@ -23,7 +23,7 @@ pub struct Sample {
     pub t: usize,
     /// Global stereo image.
     pub global: StereoImage,
-    /// Foveated stereo window at the recorded gaze.
+    /// Foveated stereo window at the recorded gaze, with the dataset's margin around the crop.
     pub fovea: StereoImage,
     /// `s_t` (20).
     pub state: [f32; 20],
@@ -63,8 +63,11 @@ pub struct SubtaskData {
     pub raw_wh: [usize; 2],
     /// Global image resolution.
     pub global_wh: [usize; 2],
-    /// Fovea resolution.
+    /// Fovea resolution (the crop the networks see).
     pub fovea_wh: [usize; 2],
+    /// Raw pixels stored around the crop on every side (`gcda_data::GcdaMeta::fovea_margin`):
+    /// each sample's `fovea` is `fovea_wh + 2 margin` wide and high.
+    pub fovea_margin: usize,
     /// The episodes, in dataset order.
     pub episodes: Vec<EpisodeData>,
     /// The frames, episode by episode.
@@ -201,6 +204,7 @@ impl SubtaskData {
             raw_wh: [raw[0] as usize, raw[1] as usize],
             global_wh: wh(global),
             fovea_wh: [fovea[0] as usize, fovea[1] as usize],
+            fovea_margin: meta.fovea_margin as usize,
             episodes,
             samples,
         })

@@ -345,7 +345,7 @@ impl Job for GlobalJob {
                 // Over all frames and at t = 0, where the runtime plans; height apart, the axis
                 // with the least room (GraspBanana: 8 mm too low, the fingers meet the table).
                 let g = to_vec("goal", goal).map_err(nn)?;
-                let offsets = arm_offsets_mm(&g, &b.goal, &self.norms.state, 20, self.arm)?;
+                let offsets = arm_offsets_mm(&g, &b.goal, self.norms.goal(), 20, self.arm)?;
                 for (row, o) in offsets.iter().enumerate() {
                     let e = length_mm(o);
                     m.add("goal_error_mm", e, 1.0);

@@ -14,7 +14,7 @@
 //! its episode's case, the NSC on every frame of both subtasks (0 = this subtask, 1 = next).
 
 use crate::augment::AugmentConfig;
-use crate::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
+use crate::batch::{GoalStatistics, ImageSource, Item, LoaderSpec, fit_normalizers};
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError, io};
 use crate::fit::{FitConfig, FitEnd, FitState, fit, progress_bar};
@@ -257,6 +257,10 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Stop after this many epochs in total in this invocation (tests of resume).
     pub stop_after: Option<usize>,
+    /// Statistics of the global network's goal target.
+    pub goal_statistics: GoalStatistics,
+    /// Augmentation of training images (photometric jitter, erasing, crop shift).
+    pub augment: AugmentConfig,
 }
 
 /// The training configuration recorded in the run manifest (a resume must match it).
@@ -280,6 +284,9 @@ pub struct TrainConfig {
     pub augment: AugmentConfig,
     /// The next subtask's dataset (NSC).
     pub next_data: Option<PathBuf>,
+    /// Statistics of the global network's goal target (manifests without it: all frames).
+    #[serde(default = "GoalStatistics::legacy")]
+    pub goal_statistics: GoalStatistics,
 }
 
 /// One network's line in the summary.
@@ -446,9 +453,9 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     };
     let data = load(&opts.data, opts.subtask)?;
     let split = EpisodeSplit::new(data.episodes.len(), 0.1, opts.seed);
-    let norms = Arc::new(fit_normalizers(&data, &split.train)?);
+    let norms = Arc::new(fit_normalizers(&data, &split.train, opts.goal_statistics)?);
     let adopt = opts.preset == Preset::Tiny;
-    let augment = AugmentConfig::default();
+    let augment = opts.augment;
 
     let want = |k: NetworkKind| opts.only.as_ref().is_none_or(|o| o.contains(&k));
     let cases: Vec<HardToReachCase> = {
@@ -714,6 +721,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         val_fraction: 0.1,
         augment,
         next_data: opts.next_data.clone(),
+        goal_statistics: opts.goal_statistics,
     };
     let config_json = serde_json::to_value(&config).map_err(|e| config_error("config", e.to_string()))?;
     let manifest = RunManifest {

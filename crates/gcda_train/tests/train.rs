@@ -49,6 +49,8 @@ fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
         schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::GraspNeck).with_epochs(epochs)),
         progress: false,
         stop_after: None,
+        goal_statistics: Default::default(),
+        augment: Default::default(),
     }
 }
 
@@ -151,6 +153,20 @@ fn the_global_best_checkpoint_is_chosen_on_the_goal_error() {
     let a = state("atc");
     assert_eq!(a["best_metric"], "loss");
     assert_eq!(a["best_epoch"].as_u64(), Some(argmin("atc", "loss")));
+
+    // The goal is normalised with the goals' own spread: GraspNeck ends with the right gripper
+    // closed in every demonstration (its goal std at the 0.001 floor), while over all frames the
+    // gripper opens and closes.
+    let norms: gcda_policy::bundle::Normalizers =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("g/normalizers.json")).unwrap()).unwrap();
+    let goal = norms.goal.as_ref().expect("goal statistics written");
+    assert!((goal.std[19] - 1e-3).abs() < 1e-6, "{:?}", goal.std);
+    assert!(norms.state.std[19] > 0.05, "{:?}", norms.state.std);
+    let manifest = std::fs::read_to_string(tmp.path().join("g/manifest.json")).unwrap();
+    assert!(
+        manifest.contains("\"goal_statistics\": \"goal-frames\""),
+        "{manifest}"
+    );
 }
 
 #[test]
@@ -181,6 +197,14 @@ fn clear_errors() {
     assert!(e.contains("--resume"), "{e}");
     let mut o = options(&out, &[NetworkKind::Gaze], 2);
     o.resume = true;
+    let e = train(&o).unwrap_err();
+    assert!(
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        "{e}"
+    );
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.resume = true;
+    o.goal_statistics = gcda_train::GoalStatistics::AllFrames;
     let e = train(&o).unwrap_err();
     assert!(
         matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),

@@ -131,6 +131,8 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         schedule: Some(schedule),
         progress: true,
         stop_after: None,
+        goal_statistics: Default::default(),
+        augment: Default::default(),
     })
     .context("training")?;
     let train_s = t_train.elapsed().as_secs_f64();

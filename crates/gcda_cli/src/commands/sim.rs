@@ -151,6 +151,11 @@ pub enum SimCommand {
         /// experiments), drawn per episode.
         #[arg(long, default_value = "0-3", value_parser = parse_distractors)]
         distractors: [usize; 2],
+        /// Raw pixels recorded around the foveated crop on every side, so that training can move
+        /// the crop the way the predicted gaze's error moves it at run time (`gcda train
+        /// --crop-shift-px`). 0: the crop alone. Appending to a dataset needs its margin.
+        #[arg(long, default_value_t = 0)]
+        fovea_margin: u32,
         /// Backdrop, object and gripper (evaluate with the same `gcda run` options).
         #[command(flatten)]
         scene: SceneArgs,
@@ -233,9 +238,11 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             case,
             banana_seed,
             distractors,
+            fovea_margin,
             scene,
         } => {
             let mut cfg = CollectConfig::new(preset.preset());
+            cfg.fovea_margin = *fovea_margin;
             scene.apply(&mut cfg);
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
@@ -339,7 +346,8 @@ pub fn collect(
     if !task.contains(subtask) {
         bail!("subtask {subtask} is not part of task {task} (see `gcda tasks --task {task}`)");
     }
-    let config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
+    let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
+    config.fovea_margin = cfg.fovea_margin;
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;

@@ -71,6 +71,17 @@ pub struct TrainArgs {
     /// gaze; sim: 1e-3 for all).
     #[arg(long, default_value_t = 1.0)]
     pub lr_scale: f64,
+    /// Statistics the global network's goal target is normalised with: `goal-frames` (the
+    /// goals' own spread, so a few millimetres of grasp height weigh in the loss) or `all-frames`
+    /// (the state's statistics over all frames, as before the choice existed).
+    #[arg(long, default_value = "goal-frames")]
+    pub goal_statistics: gcda_train::GoalStatistics,
+    /// Crop-position shift of the foveated image in training, standard deviation per axis in raw
+    /// pixels, within the dataset's margin (`gcda sim collect --fovea-margin`; without one no
+    /// crop moves). The gaze input moves with the crop, as the predicted gaze's error moves both
+    /// at run time. 0 disables it.
+    #[arg(long, default_value_t = 8.0)]
+    pub crop_shift_px: f32,
     /// Stop after this many epochs in this invocation (to test --resume).
     #[arg(long, hide = true)]
     pub stop_after: Option<usize>,
@@ -100,6 +111,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         schedule: Some(schedule),
         progress: true,
         stop_after: args.stop_after,
+        goal_statistics: args.goal_statistics,
+        augment: gcda_train::AugmentConfig {
+            crop_shift_px: args.crop_shift_px,
+            ..Default::default()
+        },
     };
     let started = std::time::Instant::now();
     let summary =

@@ -23,6 +23,7 @@ pub fn small_config() -> DatasetConfig {
         image_kind: ImageKind::Global,
         image_size: s.image,
         fovea_size: s.fovea,
+        fovea_margin: 0,
         preset: None,
         raw_size: Some(s.raw),
     }

@@ -1,0 +1,126 @@
+//! The crop-position shift: a dataset recorded with a fovea margin gives the networks the same
+//! crops as one without (validation), and in training moves each crop and its gaze input together.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
+use gcda_train::AugmentConfig;
+use gcda_train::GoalStatistics;
+use gcda_train::augment::{crop_shift, sample_seed};
+use gcda_train::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
+use gcda_train::data::SubtaskData;
+use gcda_types::{SubtaskId, TaskId, VisionPreset};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Three GraspBanana demonstrations (the same scenes for every margin).
+fn collect(dir: &Path, margin: u32) -> PathBuf {
+    let path = dir.join(format!("margin-{margin}"));
+    let preset = VisionPreset::SIM;
+    let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
+    config.fovea_margin = margin;
+    let mut writer = DatasetWriter::create(&path, config, WriterOptions::default()).unwrap();
+    let mut cfg = gcda_sim::CollectConfig::new(preset);
+    cfg.fovea_margin = margin;
+    gcda_sim::collect_episodes_range(&cfg, TaskId::Banana, SubtaskId::GraspBanana, 0..3, 5, |ep| {
+        writer.append_episode(&ep).map(|_| ())
+    })
+    .unwrap();
+    writer.finish().unwrap();
+    path
+}
+
+fn spec(data: &Arc<SubtaskData>, augment: AugmentConfig) -> LoaderSpec {
+    LoaderSpec {
+        sources: vec![Arc::clone(data)],
+        norms: Arc::new(fit_normalizers(data, &[0, 1, 2], GoalStatistics::GoalFrames).unwrap()),
+        image: ImageSource::Fovea,
+        batch_size: 16,
+        augment,
+        max_len: 8,
+    }
+}
+
+#[test]
+fn the_margin_window_holds_the_crop_and_training_moves_crop_and_gaze_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let load = |p: &Path| Arc::new(SubtaskData::load(p, SubtaskId::GraspBanana, 2, &|| {}).unwrap());
+    let plain = load(&collect(tmp.path(), 0));
+    let margin = 10;
+    let wide = load(&collect(tmp.path(), margin as u32));
+    assert_eq!(wide.fovea_margin, margin);
+    assert_eq!(wide.fovea_wh, plain.fovea_wh);
+    assert_eq!(wide.samples.len(), plain.samples.len());
+    let items: Vec<Item> = (0..wide.samples.len().min(24))
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect();
+
+    // Validation: the centre of the window, the recorded gaze: what the margin-free data holds.
+    let val_plain = spec(&plain, AugmentConfig::none()).build(&items, None).unwrap();
+    let val_wide = spec(&wide, AugmentConfig::none()).build(&items, None).unwrap();
+    assert_eq!(val_wide.image_wh, val_plain.image_wh);
+    assert!(
+        val_wide.image == val_plain.image,
+        "the centre crop differs from the plain fovea"
+    );
+    assert_eq!(val_wide.gaze_px, val_plain.gaze_px);
+
+    // Training with only the crop shift: each row's crop moved by its drawn shift, the gaze input
+    // by the same pixels, never past the margin.
+    let shift_only = AugmentConfig {
+        crop_shift_px: 6.0,
+        ..AugmentConfig::none()
+    };
+    let (run, epoch) = (3, 1);
+    let train = spec(&wide, shift_only).build(&items, Some((run, epoch))).unwrap();
+    let [w, h] = wide.fovea_wh;
+    let mut moved = 0;
+    for (row, it) in items.iter().enumerate() {
+        let [dx, dy] = crop_shift(6.0, margin, sample_seed(run, epoch, it.index as u64));
+        assert!(dx.abs() <= margin as i64 && dy.abs() <= margin as i64);
+        moved += usize::from(dx != 0 || dy != 0);
+        let g = &wide.samples[it.index].gaze;
+        let want = [
+            g[0] + dx as f32,
+            g[1] + dy as f32,
+            g[2] + dx as f32,
+            g[3] + dy as f32,
+        ];
+        assert_eq!(&train.gaze_px[row * 4..row * 4 + 4], &want, "row {row}");
+        // The left eye's red channel of this row against the stored window at the shift.
+        let window = &wide.samples[it.index].fovea.left;
+        let (x0, y0) = ((margin as i64 + dx) as u32, (margin as i64 + dy) as u32);
+        let expect = window.crop(x0, y0, w as u32, h as u32);
+        let got = &train.image[row * 6 * w * h..row * 6 * w * h + w * h];
+        for p in [0, w * h / 2 + w / 3, w * h - 1] {
+            assert_eq!(
+                got[p],
+                f32::from(expect.data[p * 3]) / 255.0,
+                "row {row} pixel {p}"
+            );
+        }
+    }
+    assert!(
+        moved * 2 > items.len(),
+        "only {moved} of {} crops moved",
+        items.len()
+    );
+
+    // The shift's spread: normal with the asked standard deviation, clamped to the margin.
+    let draws: Vec<f64> = (0..4000)
+        .flat_map(|k| crop_shift(6.0, 40, sample_seed(1, 2, k)))
+        .map(|d| d as f64)
+        .collect();
+    let n = draws.len() as f64;
+    let mean = draws.iter().sum::<f64>() / n;
+    let std = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(
+        mean.abs() < 0.3 && (std - 6.0).abs() < 0.3,
+        "mean {mean}, std {std}"
+    );
+    assert_eq!(crop_shift(6.0, 0, 9), [0, 0]);
+    assert_eq!(crop_shift(0.0, 10, 9), [0, 0]);
+}
