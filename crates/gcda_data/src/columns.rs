@@ -6,7 +6,7 @@
 //! | column | dtype, shape | meaning |
 //! | --- | --- | --- |
 //! | `observation.images.left` / `.right` | image `[H, W, 3]` | global image per eye (or raw, see `image_kind`) |
-//! | `observation.images.fovea_left` / `_right` | image `[h, w, 3]` | optional: foveated crop at the gaze, raw resolution |
+//! | `observation.images.fovea_left` / `_right` | image `[h, w, 3]` | optional: foveated crop at the gaze, raw resolution, with `fovea_margin` pixels around it |
 //! | `observation.state` | float32 `[20]` | `s_t`, names [`BimanualState::names`] |
 //! | `action` | float32 `[14]` | `a_t = s_{t+1} - s_t`, names [`Action::names`] |
 //! | `observation.gaze` | float32 `[4]` | stereo gaze in raw pixels, names [`Gaze::names`] |
@@ -19,7 +19,7 @@
 //! Per-episode GC-DA facts are extra columns of `meta/episodes/chunk-XXX/file-XXX.parquet`
 //! (LeRobot loads the episodes table and ignores columns it does not know; verified with
 //! lerobot 0.4.4): [`EP_SUBTASK`], [`EP_GOAL_FRAME`], [`EP_ANNOTATION`], [`EP_CASE`], [`EP_SEED`].
-//! Dataset-wide GC-DA facts (image kind, vision preset, fovea size, format version) live in
+//! Dataset-wide GC-DA facts (image kind, vision preset, fovea size and margin, format version) live in
 //! [`GCDA_META_PATH`] (`meta/gcda.json`), a file LeRobot never opens. Subtask names live in
 //! `meta/subtasks.parquet`, the table LeRobot 0.4.4 itself reads to add `item["subtask"]`.
 //!

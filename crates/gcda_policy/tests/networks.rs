@@ -407,10 +407,9 @@ fn annotation_reference(
     feats
 }
 
-/// Golden outputs of the annotation classifier, and the same logits recomputed in plain Rust from
-/// the network's weights. (Until session 5 this golden was ignored as "nondeterministic": the
-/// stored values predated the switch to He-initialised convolutions and were never re-blessed;
-/// with the reference below any kernel-level disagreement shows as a failure of its own.)
+/// Golden outputs of the annotation classifier (blessed for its He-initialised convolutions), and
+/// the same logits recomputed in plain Rust from the network's weights: a kernel-level
+/// disagreement shows as a failure of its own.
 #[test]
 fn annotation_classifier_golden() {
     let cfg = AnnotationClassifierConfig::tiny();

@@ -176,8 +176,8 @@ pub struct RenderOptions {
 /// image: the hand's shadow falls below it in the image and meets the fingertips when they touch
 /// the table. Without them the last centimetre of a descent is invisible from one view: at the
 /// `sim` preset a 12 mm height change moves the fingertips ~2 px in the image, the same as a
-/// 12 mm move away from the camera, and stereo disparity changes by ~0.2 px (session-5
-/// diagnosis of PickCoin's local network stopping above the coin). Cost: one shadow ray per lit
+/// 12 mm move away from the camera, and stereo disparity changes by ~0.2 px (why PickCoin's
+/// local network stopped above the coin without them). Cost: one shadow ray per lit
 /// hit, ~20% of a global render (`cargo bench -p gcda_sim --bench step`).
 impl Default for RenderOptions {
     fn default() -> Self {

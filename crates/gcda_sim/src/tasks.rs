@@ -647,11 +647,12 @@ pub(crate) struct HeldBananaHand {
 }
 
 impl HeldBananaHand {
-    /// GraspNeck: the banana as PickUp leaves it, spread over the work area. Session 7 moved the
-    /// box 2 cm right and nearer the arms (was x -0.10..-0.04, y 0.02..0.10): from its far
-    /// corner the right arm reached the neck only stretched out straight, at the elbow
-    /// singularity, which the teleoperation interface ([`TELEOP_MIN_ELBOW_BEND_RAD`]) now stops
-    /// short of (GraspNeck 0.875 over 24 with the old box).
+    /// GraspNeck: the banana as PickUp leaves it, spread over the work area. The box lies near
+    /// enough to the right arm that it reaches every neck with the elbow bent: from the far corner
+    /// of a box 2 cm further left and further from the arms (x -0.10..-0.04, y 0.02..0.10) the
+    /// right arm reaches the neck only stretched out straight, at the elbow singularity, which the
+    /// teleoperation interface ([`TELEOP_MIN_ELBOW_BEND_RAD`]) stops short of (GraspNeck 0.875
+    /// over 24 episodes with that box).
     pub const GRASP_NECK: HeldBananaHand = HeldBananaHand {
         yaw_rad: 0.25,
         x_m: [-0.08, -0.02],

@@ -144,9 +144,9 @@ fn pick_up_slip(seed: u64, cfg: &CollectConfig) -> Option<(f32, f32)> {
 #[test]
 fn concave_left_pads_grasp_and_pick_up_the_banana() {
     let cfg = concave();
-    // At least 3 of 4: since PickUp stands the banana upright (session 8), episode 2 of PickUp's
-    // seed 2222 presses the pulp to 26.2 N while lifting, over its drawn 25-35 N crush threshold;
-    // the 50-episode figure is 0.98 with either pads (`fifty_episode_scores`).
+    // At least 3 of 4: PickUp stands the banana upright, and in episode 2 of PickUp's seed 2222
+    // that presses the pulp to 26.2 N while lifting, over its drawn 25-35 N crush threshold; the
+    // 50-episode figure is 0.98 with either pads (`fifty_episode_scores`).
     for (subtask, seed) in [(SubtaskId::GraspBanana, 1111), (SubtaskId::PickUp, 2222)] {
         let s = mean_score(subtask, &cfg, 4, seed, false);
         assert!(s >= 0.75, "{} with concave pads: mean score {s}", subtask.name());

@@ -113,8 +113,7 @@ pub struct Schedule {
     pub action: usize,
     /// Global action network epochs where they differ from `action` (`None`: `action`). The
     /// quickstart sets it: on its 120-demo PickCoin set the global network's best validation loss
-    /// came at epoch 4 of 12 (session 4, `runs/qs5`), and those 8 further epochs were 4.9 of its
-    /// 18 training minutes.
+    /// came at epoch 4 of 12, and those 8 further epochs were 4.9 of its 18 training minutes.
     #[serde(default)]
     pub global: Option<usize>,
     /// ATC / NSC / case classifier epochs.
