@@ -15,6 +15,7 @@
 use gcda_types::{RgbImage, StereoImage};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 /// Augmentation magnitudes (0 disables a transform).
@@ -83,14 +84,12 @@ pub fn crop_shift(std_px: f32, margin: usize, seed: u64) -> [i64; 2] {
     if margin == 0 || std_px <= 0.0 {
         return [0, 0];
     }
+    let Ok(normal) = Normal::new(0.0, std_px) else {
+        return [0, 0]; // a non-finite std
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xc409_5b1f_7a11_e3d5);
     let m = margin as f32;
-    let mut draw = || {
-        // Box-Muller: one normal draw from two uniforms.
-        let (u1, u2): (f32, f32) = (rng.random::<f32>().max(f32::MIN_POSITIVE), rng.random());
-        let z = (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
-        (z * std_px).round().clamp(-m, m) as i64
-    };
+    let mut draw = || normal.sample(&mut rng).round().clamp(-m, m) as i64;
     [draw(), draw()]
 }
 

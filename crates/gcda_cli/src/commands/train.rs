@@ -80,7 +80,7 @@ pub struct TrainArgs {
     /// pixels, within the dataset's margin (`gcda sim collect --fovea-margin`; without one no
     /// crop moves). The gaze input moves with the crop, as the predicted gaze's error moves both
     /// at run time. 0 disables it.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px)]
     pub crop_shift_px: f32,
     /// Stop after this many epochs in this invocation (to test --resume).
     #[arg(long, hide = true)]
