@@ -5,93 +5,22 @@
 // Helpers outside #[test] functions unwrap too: this file is test code throughout.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gcda_runtime::testing::{PointRobot, Scripted, Seen};
-use gcda_runtime::{
-    ControllerConfig, PolicyError, PolicyProvider, PushConfig, SubtaskPolicy, TaskController, run_task,
-};
+use gcda_runtime::testing::PointRobot;
+use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider, PushConfig, TaskController, run_task};
 use gcda_server::proto::{self, policy_client::PolicyClient};
-use gcda_server::{ServeError, ServerConfig, run_remote, serve, serve_with_listener};
+use gcda_server::{ServeError, ServerConfig, run_remote, serve};
 use gcda_types::{Command, ManualClock, SubtaskId, VisionPreset};
 use std::net::SocketAddr;
 use std::time::Duration;
 
-struct Provider {
-    grasp: Scripted,
-    peel: Scripted,
-    delay: Duration,
-    /// Told the running count of policy calls (the kill test waits on it).
-    calls: Option<std::sync::mpsc::Sender<usize>>,
-    n_calls: usize,
-}
+mod common;
 
-impl Provider {
-    fn new(seen: &Seen) -> Self {
-        let mut peel = Scripted::new(0.0, seen);
-        peel.local_first = true;
-        Self {
-            grasp: Scripted::new(0.1, seen),
-            peel,
-            delay: Duration::ZERO,
-            calls: None,
-            n_calls: 0,
-        }
-    }
-}
-
-impl PolicyProvider for Provider {
-    fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError> {
-        std::thread::sleep(self.delay);
-        self.n_calls += 1;
-        if let Some(tx) = &self.calls {
-            let _ = tx.send(self.n_calls);
-        }
-        match subtask {
-            SubtaskId::GraspNeck => Ok(&mut self.grasp),
-            SubtaskId::PeelNeck => Ok(&mut self.peel),
-            other => Err(PolicyError::new("provider", format!("no model for {other}"))),
-        }
-    }
-}
+use common::{Provider, first_error, observation, start, start_reporting};
 
 const SUBTASKS: [SubtaskId; 3] = [SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck];
 
 fn config() -> ServerConfig {
-    ServerConfig::new(
-        "banana",
-        SUBTASKS.to_vec(),
-        ControllerConfig::for_preset(VisionPreset::SIM),
-    )
-}
-
-/// A server on a free loopback port in its own runtime; dropping the runtime kills it.
-fn start(config: ServerConfig, seen: Seen, delay: Duration) -> (tokio::runtime::Runtime, SocketAddr) {
-    start_reporting(config, seen, delay, None)
-}
-
-/// As [`start`], with every policy call's running count sent to `calls`.
-fn start_reporting(
-    config: ServerConfig,
-    seen: Seen,
-    delay: Duration,
-    calls: Option<std::sync::mpsc::Sender<usize>>,
-) -> (tokio::runtime::Runtime, SocketAddr) {
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
-    let addr = listener.local_addr().unwrap();
-    let calls = std::sync::Mutex::new(calls);
-    let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
-        let mut p = Provider::new(&seen);
-        p.delay = delay;
-        p.calls = calls.lock().unwrap().clone();
-        Ok(Box::new(p))
-    };
-    rt.spawn(serve_with_listener(
-        listener,
-        config,
-        factory,
-        std::future::pending(),
-    ));
-    (rt, addr)
+    common::config(&SUBTASKS)
 }
 
 #[test]
@@ -135,11 +64,6 @@ fn remote_and_in_process_actions_are_identical() {
             .any(|d| d.plan_len > 0 && d.plan.len() == 20 * d.plan_len as usize)
     );
     assert!(remote.decisions.iter().all(|d| d.decide_ms >= 0.0));
-}
-
-fn observation(robot: &mut PointRobot) -> proto::Observation {
-    use gcda_types::Robot;
-    gcda_server::convert::encode_observation(&robot.observe().unwrap())
 }
 
 #[test]
@@ -190,13 +114,7 @@ fn malformed_observations_get_a_status_not_a_crash() {
     ];
     rt.block_on(async {
         for (obs, field) in cases {
-            let mut client = PolicyClient::connect(format!("http://{addr}")).await.unwrap();
-            let mut stream = client
-                .control(tokio_stream::iter(vec![obs]))
-                .await
-                .unwrap()
-                .into_inner();
-            let err = stream.message().await.unwrap_err();
+            let err = first_error(addr, obs).await;
             assert_eq!(err.code(), tonic::Code::InvalidArgument, "{field}: {err}");
             assert!(err.message().contains(field), "{field}: {}", err.message());
         }

@@ -5,11 +5,11 @@
 // Helpers outside #[test] functions unwrap too: this file is test code throughout.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gcda_runtime::testing::{PointRobot, Scripted, Seen};
-use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider, SubtaskPolicy};
+use gcda_runtime::testing::{PointRobot, Seen};
+use gcda_runtime::{PolicyError, PolicyProvider};
 use gcda_server::proto::{self, policy_client::PolicyClient};
 use gcda_server::{ServeError, ServerConfig, serve, serve_with_listener};
-use gcda_types::{SubtaskId, VisionPreset};
+use gcda_types::SubtaskId;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
@@ -17,54 +17,21 @@ use tokio_stream::wrappers::ReceiverStream;
 
 const GOOD_TOKEN: &str = "0123456789abcdef"; // exactly the minimum, 16 characters
 
-struct Provider {
-    grasp: Scripted,
-}
+mod common;
 
-impl PolicyProvider for Provider {
-    fn policy(&mut self, subtask: SubtaskId) -> Result<&mut dyn SubtaskPolicy, PolicyError> {
-        match subtask {
-            SubtaskId::GraspNeck => Ok(&mut self.grasp),
-            other => Err(PolicyError::new("provider", format!("no model for {other}"))),
-        }
-    }
-}
+use common::{first_error, observation};
 
 fn config() -> ServerConfig {
-    ServerConfig::new(
-        "banana",
-        vec![SubtaskId::GraspNeck],
-        ControllerConfig::for_preset(VisionPreset::SIM),
-    )
-}
-
-fn factory(seen: Seen) -> impl Fn() -> Result<Box<dyn PolicyProvider + Send>, PolicyError> + Send + Sync {
-    move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
-        Ok(Box::new(Provider {
-            grasp: Scripted::new(0.1, &seen),
-        }))
-    }
-}
-
-fn unused_factory() -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
-    Err(PolicyError::new("x", "unused"))
+    common::config(&[SubtaskId::GraspNeck])
 }
 
 /// A server on a free loopback port in its own runtime; dropping the runtime kills it.
 fn start(config: ServerConfig, seen: Seen) -> (tokio::runtime::Runtime, SocketAddr) {
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
-    let addr = listener.local_addr().unwrap();
-    rt.spawn(async move {
-        let res = serve_with_listener(listener, config, factory(seen), std::future::pending()).await;
-        panic!("the server stopped: {res:?}");
-    });
-    (rt, addr)
+    common::start(config, seen, Duration::ZERO)
 }
 
-fn observation(robot: &mut PointRobot) -> proto::Observation {
-    use gcda_types::Robot;
-    gcda_server::convert::encode_observation(&robot.observe().unwrap())
+fn unused_factory() -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
+    Err(PolicyError::new("x", "unused"))
 }
 
 fn with_auth<T>(msg: T, value: &str) -> tonic::Request<T> {
@@ -245,13 +212,7 @@ fn long_client_text_is_not_echoed_in_full() {
         ..observation(&mut robot)
     };
     rt.block_on(async {
-        let mut client = PolicyClient::connect(format!("http://{addr}")).await.unwrap();
-        let mut stream = client
-            .control(tokio_stream::iter(vec![obs]))
-            .await
-            .unwrap()
-            .into_inner();
-        let err = stream.message().await.unwrap_err();
+        let err = first_error(addr, obs).await;
         assert_eq!(err.code(), tonic::Code::InvalidArgument, "{err}");
         let msg = err.message();
         assert!(msg.len() < 200, "{} bytes: {msg}", msg.len());
