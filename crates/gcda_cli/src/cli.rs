@@ -34,7 +34,8 @@ pub enum Command {
     Run(crate::commands::run::RunArgs),
     /// Serve trained networks over gRPC to a robot client (Algorithm 1 runs in the server).
     Serve(crate::commands::serve::ServeArgs),
-    /// Benchmarks (release builds): training throughput against the PyTorch twin.
+    /// Benchmarks (release builds): training throughput against the PyTorch twin, the control
+    /// step's latency, the gaze predictor on synthetic images, and each subtask's tolerances.
     Bench(crate::commands::bench::BenchArgs),
 }
 

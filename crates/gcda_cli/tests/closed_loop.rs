@@ -58,6 +58,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         progress: false,
         stop_after: None,
         goal_statistics: Default::default(),
+        trajectory_statistics: Default::default(),
         augment: Default::default(),
     })
     .unwrap();

@@ -17,12 +17,12 @@ pub const NORMALIZERS_FILE: &str = "normalizers.json";
 /// Normalisation statistics of a subtask's training split.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalizers {
-    /// `s_t` (also the trajectory states, and the goal `s_T` where [`Normalizers::goal`] is
-    /// absent). Std floor 1e-3 (1 mm; 0.001 in cos/sin).
+    /// `s_t` (also the trajectory states where [`Normalizers::trajectory`] is absent, and the goal
+    /// `s_T` where [`Normalizers::goal`] is absent). Std floor 1e-3 (1 mm; 0.001 in cos/sin).
     pub state: Normalizer,
     /// The global network's goal `s_T`, fitted over the goal of every acting frame (see
-    /// `gcda_train::GoalStatistics`). Absent in run directories written before it existed: their
-    /// goals were normalised with [`Normalizers::state`], which [`Normalizers::goal`] then returns.
+    /// `gcda_train::GoalStatistics`). Absent (run directories without the field): the goal is
+    /// normalised with [`Normalizers::state`], which [`Normalizers::goal`] then returns.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<Normalizer>,
     /// `a_t` on the frames `t < T`. Std floor 1e-4 (0.1 mm per step).
@@ -34,12 +34,102 @@ pub struct Normalizers {
     /// Gaze pixels -> `[-1, 1]` (mean = std = half the raw size): the gaze input of the global
     /// network, the same map the gaze predictor's mixture lives in.
     pub gaze: Normalizer,
+    /// Goal-relative statistics of a goal-conditioned trajectory's states (see
+    /// [`TrajectoryNormalizer`]). Absent (also in run directories without the field): trajectory
+    /// states are normalised as `s_t` ([`Normalizers::state`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryNormalizer>,
 }
 
 impl Normalizers {
     /// The statistics the goal `s_T` is normalised with.
     pub fn goal(&self) -> &Normalizer {
         self.goal.as_ref().unwrap_or(&self.state)
+    }
+
+    /// The normalised target of trajectory state `s` that lies `steps_to_go` steps before the
+    /// goal `goal` (both raw): goal-relative where [`Normalizers::trajectory`] is present and
+    /// the network is goal-conditioned, else `s` normalised as a state.
+    pub fn normalize_trajectory_state(
+        &self,
+        s: &[f32],
+        goal: Option<&[f32]>,
+        steps_to_go: usize,
+    ) -> Result<Vec<f32>, String> {
+        match (&self.trajectory, goal) {
+            (Some(t), Some(g)) => t.normalize(s, g, steps_to_go),
+            _ => self.state.normalize_row(s).map_err(|e| e.to_string()),
+        }
+    }
+
+    /// The inverse of [`Normalizers::normalize_trajectory_state`]: the raw state of network
+    /// output row `y`, `steps_to_go` steps before the (raw, predicted) goal `goal`.
+    pub fn denormalize_trajectory_state(
+        &self,
+        y: &[f32],
+        goal: Option<&[f32]>,
+        steps_to_go: usize,
+    ) -> Result<Vec<f32>, String> {
+        match (&self.trajectory, goal) {
+            (Some(t), Some(g)) => t.denormalize(y, g, steps_to_go),
+            _ => self.state.denormalize_row(y).map_err(|e| e.to_string()),
+        }
+    }
+}
+
+/// Statistics of a trajectory's states relative to the goal, indexed by steps to go.
+///
+/// Row `j` of a goal-conditioned trajectory of `n` steps is `s_{t+1+j}`, `r = n - 1 - j` steps
+/// before the goal `s_T`; its target is `(s_{T-r} - s_T - mean_r) / std_r`, with `mean_r` and
+/// `std_r` the spread of `s_{T-r} - s_T` over the training episodes. The last steps before a
+/// grasp are where its precision lies (GraspBanana fails when the closing hand dips 2-9 mm below
+/// its goal), and there the state relative to the goal hardly varies between demonstrations while
+/// the absolute state spreads over the table: normalised as absolute states, a millimetre of the
+/// final approach weighs as little in the loss as a millimetre anywhere in the scene. At run time
+/// the rows are decoded against the predicted goal, so the plan ends on it by construction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryNormalizer {
+    /// `steps_to_go[r - 1]`: the statistics `r` steps before the goal. Steps beyond the table
+    /// use its last entry (the longest demonstration's start).
+    pub steps_to_go: Vec<Normalizer>,
+}
+
+impl TrajectoryNormalizer {
+    fn at(&self, steps_to_go: usize) -> Result<&Normalizer, String> {
+        let i = steps_to_go.max(1) - 1;
+        self.steps_to_go
+            .get(i.min(self.steps_to_go.len().saturating_sub(1)))
+            .ok_or_else(|| "trajectory statistics: empty table".to_string())
+    }
+
+    fn check(what: &str, xs: &[f32], goal: &[f32]) -> Result<(), String> {
+        if xs.len() != goal.len() {
+            return Err(format!(
+                "trajectory {what}: {} values, goal {} values",
+                xs.len(),
+                goal.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// `(s - goal - mean_r) / std_r`.
+    pub fn normalize(&self, s: &[f32], goal: &[f32], steps_to_go: usize) -> Result<Vec<f32>, String> {
+        Self::check("state", s, goal)?;
+        let rel: Vec<f32> = s.iter().zip(goal).map(|(a, b)| a - b).collect();
+        self.at(steps_to_go)?
+            .normalize_row(&rel)
+            .map_err(|e| e.to_string())
+    }
+
+    /// `goal + mean_r + std_r * y`.
+    pub fn denormalize(&self, y: &[f32], goal: &[f32], steps_to_go: usize) -> Result<Vec<f32>, String> {
+        Self::check("row", y, goal)?;
+        let rel = self
+            .at(steps_to_go)?
+            .denormalize_row(y)
+            .map_err(|e| e.to_string())?;
+        Ok(rel.iter().zip(goal).map(|(a, b)| a + b).collect())
     }
 }
 
@@ -134,6 +224,7 @@ mod tests {
             relative_goal: n(0.0)?,
             force_torque: n(0.0)?,
             gaze: n(0.0)?,
+            trajectory: None,
         };
         let json = serde_json::to_value(&with).map_err(|e| e.to_string())?;
         assert_eq!(with.goal().mean, [5.0, 5.0]);
@@ -144,6 +235,41 @@ mod tests {
         assert_eq!(legacy.goal(), &legacy.state);
         let back: Normalizers = serde_json::from_value(json).map_err(|e| e.to_string())?;
         assert_eq!(back, with);
+        Ok(())
+    }
+
+    #[test]
+    fn trajectory_rows_are_relative_to_the_goal_by_steps_to_go() -> Result<(), String> {
+        let n =
+            |m: f32, s: f32| Normalizer::from_stats(vec![m; 2], vec![s; 2], 1e-3).map_err(|e| e.to_string());
+        let t = TrajectoryNormalizer {
+            steps_to_go: vec![n(0.01, 0.002)?, n(0.05, 0.02)?],
+        };
+        let goal = [0.3, -0.2];
+        let s = [0.312, -0.186];
+        // One step before the goal: (0.012 - 0.01) / 0.002 = 1, (0.014 - 0.01) / 0.002 = 2.
+        let y = t.normalize(&s, &goal, 1)?;
+        assert!((y[0] - 1.0).abs() < 1e-3 && (y[1] - 2.0).abs() < 1e-3, "{y:?}");
+        // Beyond the table: its last entry.
+        assert_eq!(t.normalize(&s, &goal, 7)?, t.normalize(&s, &goal, 2)?);
+        let back = t.denormalize(&y, &goal, 1)?;
+        assert!(back.iter().zip(&s).all(|(a, b)| (a - b).abs() < 1e-6), "{back:?}");
+        // A row of zeros at r steps is the mean approach, on the goal's frame.
+        let mean = t.denormalize(&[0.0, 0.0], &[1.0, 2.0], 2)?;
+        assert!((mean[0] - 1.05).abs() < 1e-6 && (mean[1] - 2.05).abs() < 1e-6);
+        assert!(t.normalize(&[0.0], &goal, 1).is_err());
+        let norms = Normalizers {
+            state: n(0.0, 1.0)?,
+            goal: None,
+            action: n(0.0, 1.0)?,
+            relative_goal: n(0.0, 1.0)?,
+            force_torque: n(0.0, 1.0)?,
+            gaze: n(0.0, 1.0)?,
+            trajectory: Some(t),
+        };
+        // Without a goal (NoGC) the row is an absolute state.
+        assert_eq!(norms.normalize_trajectory_state(&s, None, 1)?, s.to_vec());
+        assert_eq!(norms.normalize_trajectory_state(&s, Some(&goal), 1)?, y);
         Ok(())
     }
 }

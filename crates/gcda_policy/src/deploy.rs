@@ -265,6 +265,7 @@ impl TrainedPolicy {
                 vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
                 1e-3,
             )?,
+            trajectory: None,
         };
         let classifier = |n| match preset {
             Preset::Paper => ConvClassifierConfig::paper(n),
@@ -347,17 +348,16 @@ impl TrainedPolicy {
         let out = net
             .forward(image_tensor(img, &self.device)?, state_t, gaze_t, None)
             .map_err(|e| e.to_string())?;
-        let denorm_state = |xs: &[f32]| self.norms.state.denormalize_row(xs).map_err(|e| e.to_string());
-        let goal = match &out.goal {
-            Some(g) => Some(state_of(
-                &self
-                    .norms
+        let goal_raw = match &out.goal {
+            Some(g) => Some(
+                self.norms
                     .goal()
                     .denormalize_row(&host("goal", g.clone())?)
                     .map_err(|e| e.to_string())?,
-            )),
+            ),
             None => None,
         };
+        let goal = goal_raw.as_deref().map(state_of);
         if let Some(action) = out.action {
             let a = self
                 .norms
@@ -374,12 +374,16 @@ impl TrainedPolicy {
         };
         let [_, l, d] = traj.dims();
         let flat = to_vec("trajectory", traj.reshape([l, d])).map_err(|e| e.to_string())?;
-        // Goal-conditioned: rows 0 .. n-1 are s_{t+1} .. s_{T-1}, the goal is s_T. NoGC: rows
-        // 0 .. n are s_{t+1} .. s_T and the last stands in for the goal.
+        // Goal-conditioned: rows 0 .. n-1 are s_{t+1} .. s_{T-1} (row j is n-1-j steps before the
+        // goal), the goal is s_T. NoGC: rows 0 .. n are s_{t+1} .. s_T and the last stands in for
+        // the goal.
         let rows = if goal.is_some() { n.saturating_sub(1) } else { n };
         let mut states = Vec::with_capacity(n);
-        for r in flat.chunks(d).take(rows) {
-            states.push(state_of(&denorm_state(r)?));
+        for (j, r) in flat.chunks(d).take(rows).enumerate() {
+            let s = self
+                .norms
+                .denormalize_trajectory_state(r, goal_raw.as_deref(), n - 1 - j)?;
+            states.push(state_of(&s));
         }
         let goal = match goal {
             Some(g) => {

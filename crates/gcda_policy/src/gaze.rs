@@ -15,7 +15,7 @@
 //! (`gcda bench gaze-synthetic`, `docs/benchmarks.md`) it stays at the constant predictor's error in
 //! pixel coordinates and comes within 1.3x of the eye tracker's floor in whitened ones, in gcda and
 //! in its PyTorch twin alike.
-//! Configurations without a whitening (checkpoints written before it) use the plain range
+//! Configurations without a whitening (configs without the `whitening` field) use the plain range
 //! normalisation `x_n = 2 x / W_raw - 1`, `y_n = 2 y / H_raw - 1`.
 
 use crate::GAZE_DIM;

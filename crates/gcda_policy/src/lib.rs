@@ -16,7 +16,7 @@
 //! Every network has a `Config` (serde, JSON beside the safetensors weights) with presets `paper()`
 //! and `sim()` and a test-size `tiny()`; `init(&device)` builds it deterministically from the
 //! config's seed. Networks take normalised tensors; the dataset statistics live in
-//! [`gcda_nn::norm::Normalizer`]s owned by the policy wrapper (written later, in gcda_runtime).
+//! [`gcda_nn::norm::Normalizer`]s owned by the policy wrapper ([`deploy::TrainedPolicy`], statistics in [`bundle::Normalizers`]).
 
 pub mod bundle;
 pub mod classifier;

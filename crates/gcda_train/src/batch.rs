@@ -12,7 +12,7 @@ use crate::data::SubtaskData;
 use crate::error::{Result, TrainError};
 use burn::tensor::{Device, Tensor, TensorData};
 use gcda_nn::norm::Normalizer;
-pub use gcda_policy::bundle::Normalizers;
+pub use gcda_policy::bundle::{Normalizers, TrajectoryNormalizer};
 use gcda_types::StereoImage;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -56,7 +56,7 @@ fn moments(rows: impl Iterator<Item = Vec<f32>>, d: usize) -> (Vec<f32>, Vec<f32
 #[serde(rename_all = "kebab-case")]
 pub enum GoalStatistics {
     /// The state's statistics over all frames, as every other state input and output (what run
-    /// directories written before this choice existed used).
+    /// directories without this field used).
     AllFrames,
     /// The goal's own statistics, over the goal of every acting frame (std floor 1 mm / 0.001, as
     /// the state's), so each goal dimension's ℓ2 weight follows how much goals vary.
@@ -76,11 +76,96 @@ impl std::str::FromStr for GoalStatistics {
     }
 }
 
+impl std::fmt::Display for GoalStatistics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GoalStatistics::AllFrames => "all-frames",
+            GoalStatistics::GoalFrames => "goal-frames",
+        })
+    }
+}
+
 impl GoalStatistics {
-    /// The value of a run manifest written before the choice existed.
+    /// The value of a run manifest without this field.
     pub fn legacy() -> Self {
         GoalStatistics::AllFrames
     }
+}
+
+/// How a goal-conditioned trajectory's states are normalised (paper-silent; see
+/// [`gcda_policy::bundle::TrajectoryNormalizer`] for why the goal-relative form exists).
+///
+/// The default is goal-relative: on GraspBanana (400 demonstrations, `sim`, 50 unseen scenes,
+/// everything else equal) it succeeds in 50/50 trials where absolute states succeed in 29/50
+/// (docs/benchmarks.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrajectoryStatistics {
+    /// Every row as an absolute state, with the state's statistics over all frames (what run
+    /// directories without this field used, and what NoGC networks always use).
+    Absolute,
+    /// Row `r` steps before the goal as `s_{T-r} - s_T`, with that difference's statistics over
+    /// the training episodes at `r` steps to go (std floor 1 mm / 0.001); decoded against the
+    /// predicted goal at run time.
+    #[default]
+    GoalRelative,
+}
+
+impl std::str::FromStr for TrajectoryStatistics {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "absolute" => Ok(TrajectoryStatistics::Absolute),
+            "goal-relative" => Ok(TrajectoryStatistics::GoalRelative),
+            other => Err(format!("`{other}`: expected `absolute` or `goal-relative`")),
+        }
+    }
+}
+
+impl std::fmt::Display for TrajectoryStatistics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TrajectoryStatistics::Absolute => "absolute",
+            TrajectoryStatistics::GoalRelative => "goal-relative",
+        })
+    }
+}
+
+impl TrajectoryStatistics {
+    /// The value of a run manifest without this field.
+    pub fn legacy() -> Self {
+        TrajectoryStatistics::Absolute
+    }
+}
+
+/// Goal-relative trajectory statistics: `s_{T-r} - s_T` over the episodes `episodes`, for `r` from
+/// 1 to the longest episode's goal frame (each episode counted once per `r` it reaches).
+fn fit_trajectory(data: &SubtaskData, episodes: &[usize]) -> Result<TrajectoryNormalizer> {
+    let longest = episodes
+        .iter()
+        .filter_map(|&e| data.episodes.get(e))
+        .map(|e| e.goal_frame)
+        .max()
+        .unwrap_or(0);
+    let steps_to_go = (1..=longest.max(1))
+        .map(|r| {
+            let rows = episodes
+                .iter()
+                .filter_map(|&e| data.episodes.get(e))
+                .filter(|e| e.goal_frame >= r)
+                .map(|e| {
+                    let (s, g) = (&e.states[e.goal_frame - r], &e.states[e.goal_frame]);
+                    s.iter().zip(g).map(|(a, b)| a - b).collect::<Vec<f32>>()
+                });
+            let (m, sd) = moments(rows, 20);
+            Normalizer::from_stats(m, sd, 1e-3).map_err(|e| TrainError::Config {
+                field: "normalizers",
+                message: format!("trajectory, {r} steps to go: {e}"),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(TrajectoryNormalizer { steps_to_go })
 }
 
 /// Normalisation statistics over the training episodes `episodes` (positions in `data.episodes`).
@@ -88,6 +173,7 @@ pub fn fit_normalizers(
     data: &SubtaskData,
     episodes: &[usize],
     goal_statistics: GoalStatistics,
+    trajectory_statistics: TrajectoryStatistics,
 ) -> Result<Normalizers> {
     let all = data.indices(episodes, |_| true);
     let acting = data.indices(episodes, |i| data.remaining(i) > 0);
@@ -145,6 +231,10 @@ pub fn fit_normalizers(
             1e-3,
             "gaze",
         )?,
+        trajectory: match trajectory_statistics {
+            TrajectoryStatistics::Absolute => None,
+            TrajectoryStatistics::GoalRelative => Some(fit_trajectory(data, episodes)?),
+        },
     })
 }
 
@@ -243,6 +333,9 @@ pub struct LoaderSpec {
     pub augment: AugmentConfig,
     /// Longest trajectory kept (`max_len` of the network); longer remainders are truncated.
     pub max_len: usize,
+    /// Trajectory targets relative to the goal ([`Normalizers::trajectory`]; goal-conditioned
+    /// trajectory networks only): row `j` of `n` is `n - 1 - j` steps before the goal.
+    pub goal_relative_trajectory: bool,
 }
 
 fn push_image(out: &mut Vec<f32>, img: &StereoImage) {
@@ -368,9 +461,16 @@ impl LoaderSpec {
             let len = future.len().min(self.max_len);
             out.lengths.push(len.max(1));
             out.frames.push(s.t);
+            let rel_goal = self.goal_relative_trajectory.then_some(&goal[..]);
             for (j, st) in future.iter().take(len).enumerate() {
                 let at = (row * traj_len + j) * 20;
-                out.trajectory[at..at + 20].copy_from_slice(&norm(&n.state, st)?);
+                let y = n
+                    .normalize_trajectory_state(st, rel_goal, len - 1 - j)
+                    .map_err(|message| TrainError::Config {
+                        field: "normalizers",
+                        message,
+                    })?;
+                out.trajectory[at..at + 20].copy_from_slice(&y);
             }
             out.force_torque.extend(norm(&n.force_torque, &s.force_torque)?);
             out.labels.push(it.label);

@@ -119,6 +119,7 @@ pub fn train_step_timings(preset: Preset, steps: usize) -> Result<Vec<StepTiming
         relative_goal: id(20),
         force_torque: id(6),
         gaze: id(4),
+        trajectory: None,
     });
     let mut out = vec![];
     if let LocalNetConfig::Reactive(cfg) = Method::GcDa.local_config(preset, false) {

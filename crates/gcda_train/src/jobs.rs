@@ -274,6 +274,73 @@ pub struct GlobalJob {
 }
 
 impl GlobalJob {
+    /// Whether this network's trajectory targets are relative to the goal
+    /// ([`Normalizers::trajectory`] applies to goal-conditioned trajectory networks only).
+    pub fn goal_relative_trajectory(&self) -> bool {
+        self.norms.trajectory.is_some()
+            && self.cfg.goal_conditioned
+            && self.cfg.output == GlobalOutputKind::Trajectory
+    }
+
+    /// Per row and per `r` in `1..=APPROACH_STEPS`, the acting arm's position error (mm) of the
+    /// free-running trajectory's state `r` steps before its goal against the demonstration's state
+    /// `r` steps before its goal, both decoded as at run time (predicted rows against the
+    /// predicted goal). The last steps of an approach decide a grasp.
+    fn approach_offsets_mm(
+        &self,
+        out: &gcda_policy::global::GlobalOutput,
+        b: &HostBatch,
+    ) -> Result<Vec<[f64; 3]>> {
+        const APPROACH_STEPS: usize = 3;
+        let (Some(traj), Some(goal)) = (&out.trajectory, &out.goal) else {
+            return Ok(vec![]);
+        };
+        let [rows, l, d] = traj.dims();
+        let pred = to_vec("trajectory", traj.clone().reshape([rows * l, d])).map_err(nn)?;
+        let pred_goal = to_vec("goal", goal.clone()).map_err(nn)?;
+        let relative = self.goal_relative_trajectory();
+        let at = match self.arm {
+            ArmSide::Left => 0,
+            ArmSide::Right => d / 2,
+        };
+        let config = |message: String| TrainError::Config {
+            field: "normalizers",
+            message,
+        };
+        let mut out_mm = vec![];
+        for i in 0..rows {
+            let (n_p, n_t) = (out.layout_lengths[i], b.lengths[i]);
+            let g_p = self
+                .norms
+                .goal()
+                .denormalize_row(&pred_goal[i * d..(i + 1) * d])
+                .map_err(nn)?;
+            let g_t = self
+                .norms
+                .goal()
+                .denormalize_row(&b.goal[i * d..(i + 1) * d])
+                .map_err(nn)?;
+            for r in 1..=APPROACH_STEPS
+                .min(n_p.saturating_sub(1))
+                .min(n_t.saturating_sub(1))
+            {
+                let (jp, jt) = (n_p - 1 - r, n_t - 1 - r);
+                let p = &pred[(i * l + jp) * d..(i * l + jp + 1) * d];
+                let t = &b.trajectory[(i * b.traj_len + jt) * d..(i * b.traj_len + jt + 1) * d];
+                let p = self
+                    .norms
+                    .denormalize_trajectory_state(p, relative.then_some(&g_p[..]), r)
+                    .map_err(config)?;
+                let t = self
+                    .norms
+                    .denormalize_trajectory_state(t, relative.then_some(&g_t[..]), r)
+                    .map_err(config)?;
+                out_mm.push(std::array::from_fn(|k| f64::from(p[at + k] - t[at + k]) * 1000.0));
+            }
+        }
+        Ok(out_mm)
+    }
+
     fn forward(
         &self,
         model: &GlobalActionNet,
@@ -341,6 +408,10 @@ impl Job for GlobalJob {
             }
             // Free-running (predicted length) outputs, as at test time.
             let out = self.forward(model, b, device, false)?;
+            for o in self.approach_offsets_mm(&out, b)? {
+                m.add("approach_error_mm", length_mm(&o), 1.0);
+                m.add("approach_error_z_mm", o[2].abs(), 1.0);
+            }
             if let Some(goal) = out.goal {
                 // Over all frames and at t = 0, where the runtime plans; height apart, the axis
                 // with the least room (GraspBanana: 8 mm too low, the fingers meet the table).

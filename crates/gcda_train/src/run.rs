@@ -14,7 +14,7 @@
 //! its episode's case, the NSC on every frame of both subtasks (0 = this subtask, 1 = next).
 
 use crate::augment::AugmentConfig;
-use crate::batch::{GoalStatistics, ImageSource, Item, LoaderSpec, fit_normalizers};
+use crate::batch::{GoalStatistics, ImageSource, Item, LoaderSpec, TrajectoryStatistics, fit_normalizers};
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError, io};
 use crate::fit::{FitConfig, FitEnd, FitState, fit, progress_bar};
@@ -104,7 +104,7 @@ impl std::str::FromStr for NetworkKind {
 /// (measured on a 110-demo set). The gaze predictor at the paper's 1e-4 collapsed to a constant on
 /// PickCoin (120 demos: 4.70% of the width after 7 epochs, flat from epoch 1; 1e-3: 4.06% after 7,
 /// 2.55% after 20) and was no better on GraspNeck (220 demos, 6 epochs: 1.66% at 1e-4, 1.53% at
-/// 1e-3). See the crate README.
+/// 1e-3); docs/benchmarks.md has the training figures.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Schedule {
     /// Gaze predictor epochs.
@@ -112,8 +112,8 @@ pub struct Schedule {
     /// Global / local action network epochs.
     pub action: usize,
     /// Global action network epochs where they differ from `action` (`None`: `action`). The
-    /// quickstart sets it: on its 120-demo PickCoin set the global network's best validation loss
-    /// came at epoch 4 of 12, and those 8 further epochs were 4.9 of its 18 training minutes.
+    /// quickstart sets it lower than `action`: the global network's best validation loss comes
+    /// early, and its later epochs are a large share of the training time.
     #[serde(default)]
     pub global: Option<usize>,
     /// ATC / NSC / case classifier epochs.
@@ -258,6 +258,8 @@ pub struct TrainOptions {
     pub stop_after: Option<usize>,
     /// Statistics of the global network's goal target.
     pub goal_statistics: GoalStatistics,
+    /// Statistics of a goal-conditioned trajectory's states.
+    pub trajectory_statistics: TrajectoryStatistics,
     /// Augmentation of training images (photometric jitter, erasing, crop shift).
     pub augment: AugmentConfig,
 }
@@ -286,6 +288,9 @@ pub struct TrainConfig {
     /// Statistics of the global network's goal target (manifests without it: all frames).
     #[serde(default = "GoalStatistics::legacy")]
     pub goal_statistics: GoalStatistics,
+    /// Statistics of a goal-conditioned trajectory's states (manifests without it: absolute).
+    #[serde(default = "TrajectoryStatistics::legacy")]
+    pub trajectory_statistics: TrajectoryStatistics,
 }
 
 /// One network's line in the summary.
@@ -452,7 +457,12 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     };
     let data = load(&opts.data, opts.subtask)?;
     let split = EpisodeSplit::new(data.episodes.len(), 0.1, opts.seed);
-    let norms = Arc::new(fit_normalizers(&data, &split.train, opts.goal_statistics)?);
+    let norms = Arc::new(fit_normalizers(
+        &data,
+        &split.train,
+        opts.goal_statistics,
+        opts.trajectory_statistics,
+    )?);
     let adopt = opts.preset == Preset::Tiny;
     let augment = opts.augment;
 
@@ -721,6 +731,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         augment,
         next_data: opts.next_data.clone(),
         goal_statistics: opts.goal_statistics,
+        trajectory_statistics: opts.trajectory_statistics,
     };
     let config_json = serde_json::to_value(&config).map_err(|e| config_error("config", e.to_string()))?;
     let manifest = RunManifest {
@@ -792,6 +803,10 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             batch_size: optim.batch_size,
             augment,
             max_len: p.max_len,
+            goal_relative_trajectory: match &p.plan {
+                Plan::Global(j) => j.goal_relative_trajectory(),
+                _ => false,
+            },
         });
         let fit_cfg = FitConfig {
             decay: schedule.decay,

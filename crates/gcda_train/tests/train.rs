@@ -50,6 +50,7 @@ fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
         progress: false,
         stop_after: None,
         goal_statistics: Default::default(),
+        trajectory_statistics: Default::default(),
         augment: Default::default(),
     }
 }
@@ -167,6 +168,14 @@ fn the_global_best_checkpoint_is_chosen_on_the_goal_error() {
         manifest.contains("\"goal_statistics\": \"goal-frames\""),
         "{manifest}"
     );
+    // Trajectory states are goal-relative by default: one table entry per step before the goal,
+    // up to the longest training demonstration.
+    let table = norms.trajectory.as_ref().expect("trajectory statistics written");
+    assert!(!table.steps_to_go.is_empty() && table.steps_to_go.len() < 64);
+    assert!(
+        manifest.contains("\"trajectory_statistics\": \"goal-relative\""),
+        "{manifest}"
+    );
 }
 
 #[test]
@@ -210,6 +219,17 @@ fn clear_errors() {
         matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
         "{e}"
     );
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.resume = true;
+    o.trajectory_statistics = match o.trajectory_statistics {
+        gcda_train::TrajectoryStatistics::Absolute => gcda_train::TrajectoryStatistics::GoalRelative,
+        gcda_train::TrajectoryStatistics::GoalRelative => gcda_train::TrajectoryStatistics::Absolute,
+    };
+    let e = train(&o).unwrap_err();
+    assert!(
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        "{e}"
+    );
     // A missing dataset names the path.
     let mut o = options(&tmp.path().join("other"), &[NetworkKind::Gaze], 1);
     o.data = tmp.path().join("nope");
@@ -217,8 +237,8 @@ fn clear_errors() {
     assert!(e.contains("nope"), "{e}");
 }
 
-/// Synthetic ReachRight (3 cases) and PeelRight datasets: the simulator has no Reach*/Peel* yet
-/// (issue 3), so the NSC, case-classifier and per-case local paths run on `gcda_data::synth`.
+/// Synthetic ReachRight (3 cases) and PeelRight datasets (`gcda_data::synth`, fast to build)
+/// exercise the NSC, case-classifier and per-case local paths.
 fn synthetic(dir: &Path, subtask: SubtaskId, n: u64) -> PathBuf {
     let path = dir.join(subtask.name());
     let preset = VisionPreset::SIM;

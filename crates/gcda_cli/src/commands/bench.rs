@@ -52,7 +52,7 @@ pub enum BenchCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Trains the gaze predictor (the trainer's own job: NLL, RAdam lr 1e-4, batch 16) on
+    /// Trains the gaze predictor (the trainer's own job: NLL, RAdam, batch 16) on
     /// synthetic global images with one yellow blob at a random position and the eye tracker's
     /// noise on the label, and reports the error curve beside the noise floor and the constant
     /// predictor. Runs once with the mixture fitted in whitened gaze coordinates (what `gcda
@@ -64,7 +64,7 @@ pub enum BenchCommand {
         /// Distractor blobs (red and blue) per image.
         #[arg(long, default_value_t = 0)]
         distractors: usize,
-        /// Also train with the plain range normalisation of the gaze (the pre-whitening recipe).
+        /// Also train with the plain range normalisation of the gaze (range-normalised pixel coordinates, for comparison).
         #[arg(long)]
         compare_pixels: bool,
         /// Learning rate, constant (the `sim` schedule's gaze rate; the paper's is 1e-4).

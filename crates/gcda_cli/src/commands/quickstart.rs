@@ -27,18 +27,17 @@ pub struct QuickstartArgs {
     /// Run directory (dataset, pictures, report).
     #[arg(long, default_value = "runs/quickstart")]
     pub out: PathBuf,
-    /// PickCoin demonstrations to collect. The defaults (80 demonstrations, 4 epochs) are sized to
-    /// the README's 15-minute target on the 2-core dev machine on a slow day: on 2026-12-16 the
-    /// earlier defaults (120, 12) took 35 min there (training 1614 s, the 20 trials 382 s; 17.5 min
-    /// on 2026-12-13 with the same code path). `--episodes 120 --epochs 12` is the fuller run.
+    /// PickCoin demonstrations to collect. The defaults (80 demonstrations, 4 epochs) keep the
+    /// quickstart within 15 minutes on a 2-core CPU (docs/benchmarks.md); `--episodes 120
+    /// --epochs 12` is the fuller run.
     #[arg(long, default_value_t = 80)]
     pub episodes: usize,
     /// Closed-loop trials (scenes unseen in training).
     #[arg(long, default_value_t = 20)]
     pub trials: usize,
-    /// Epochs of the local-action network and the gaze predictor (the ATC gets 1/6, at least 1: on
-    /// the 120-demo set it reached 99.3% validation accuracy after 2 epochs, 99.7% after 4; the
-    /// global-action network 5/12, at least 1: its best validation loss came at epoch 4 of 12).
+    /// Epochs of the local-action network and the gaze predictor (the ATC gets 1/6, at least 1,
+    /// and the global-action network 5/12, at least 1: both reach their best validation figures
+    /// early).
     #[arg(long, default_value_t = 4)]
     pub epochs: usize,
     /// Seed.
@@ -132,6 +131,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         progress: true,
         stop_after: None,
         goal_statistics: Default::default(),
+        trajectory_statistics: Default::default(),
         augment: Default::default(),
     })
     .context("training")?;

@@ -73,9 +73,14 @@ pub struct TrainArgs {
     pub lr_scale: f64,
     /// Statistics the global network's goal target is normalised with: `goal-frames` (the
     /// goals' own spread, so a few millimetres of grasp height weigh in the loss) or `all-frames`
-    /// (the state's statistics over all frames, as before the choice existed).
-    #[arg(long, default_value = "goal-frames")]
+    /// (the state's statistics over all frames).
+    #[arg(long, default_value_t = gcda_train::GoalStatistics::default())]
     pub goal_statistics: gcda_train::GoalStatistics,
+    /// How a goal-conditioned trajectory's states are normalised: `absolute` (as states) or
+    /// `goal-relative` (each state minus the goal, with the statistics of the demonstrations at
+    /// the same number of steps before their goal; decoded against the predicted goal).
+    #[arg(long, default_value_t = gcda_train::TrajectoryStatistics::default())]
+    pub trajectory_statistics: gcda_train::TrajectoryStatistics,
     /// Crop-position shift of the foveated image in training, standard deviation per axis in raw
     /// pixels, within the dataset's margin (`gcda sim collect --fovea-margin`; without one no
     /// crop moves). The gaze input moves with the crop, as the predicted gaze's error moves both
@@ -112,6 +117,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         progress: true,
         stop_after: args.stop_after,
         goal_statistics: args.goal_statistics,
+        trajectory_statistics: args.trajectory_statistics,
         augment: gcda_train::AugmentConfig {
             crop_shift_px: args.crop_shift_px,
             ..Default::default()

@@ -1,13 +1,14 @@
-//! The crop-position shift: a dataset recorded with a fovea margin gives the networks the same
-//! crops as one without (validation), and in training moves each crop and its gaze input together.
+//! The batch loader on simulator data: the crop-position shift (a dataset recorded with a fovea
+//! margin gives the networks the same crops as one without in validation, and in training moves
+//! each crop and its gaze input together) and the goal-relative trajectory targets.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_train::AugmentConfig;
-use gcda_train::GoalStatistics;
 use gcda_train::augment::{crop_shift, sample_seed};
 use gcda_train::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
 use gcda_train::data::SubtaskData;
+use gcda_train::{GoalStatistics, TrajectoryStatistics};
 use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -32,12 +33,100 @@ fn collect(dir: &Path, margin: u32) -> PathBuf {
 fn spec(data: &Arc<SubtaskData>, augment: AugmentConfig) -> LoaderSpec {
     LoaderSpec {
         sources: vec![Arc::clone(data)],
-        norms: Arc::new(fit_normalizers(data, &[0, 1, 2], GoalStatistics::GoalFrames).unwrap()),
+        norms: Arc::new(
+            fit_normalizers(
+                data,
+                &[0, 1, 2],
+                GoalStatistics::GoalFrames,
+                TrajectoryStatistics::Absolute,
+            )
+            .unwrap(),
+        ),
         image: ImageSource::Fovea,
         batch_size: 16,
         augment,
         max_len: 8,
+        goal_relative_trajectory: false,
     }
+}
+
+#[test]
+fn goal_relative_trajectory_targets_decode_to_the_demonstrated_states_against_the_goal() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data =
+        Arc::new(SubtaskData::load(&collect(tmp.path(), 0), SubtaskId::GraspBanana, 2, &|| {}).unwrap());
+    let norms = fit_normalizers(
+        &data,
+        &[0, 1, 2],
+        GoalStatistics::GoalFrames,
+        TrajectoryStatistics::GoalRelative,
+    )
+    .unwrap();
+    let table = norms.trajectory.clone().expect("goal-relative statistics");
+    let longest = data.episodes.iter().map(|e| e.goal_frame).max().unwrap();
+    assert_eq!(table.steps_to_go.len(), longest);
+    // The first entry is the spread one step before the goal, over the three episodes.
+    let one: Vec<f32> = (0..20)
+        .map(|k| {
+            data.episodes
+                .iter()
+                .map(|e| e.states[e.goal_frame - 1][k] - e.states[e.goal_frame][k])
+                .sum::<f32>()
+                / 3.0
+        })
+        .collect();
+    assert!(
+        one.iter()
+            .zip(&table.steps_to_go[0].mean)
+            .all(|(a, b)| (a - b).abs() < 1e-5)
+    );
+
+    let mut relative = spec(&data, AugmentConfig::none());
+    relative.norms = Arc::new(norms);
+    relative.max_len = longest + 1;
+    relative.goal_relative_trajectory = true;
+    let absolute = LoaderSpec {
+        goal_relative_trajectory: false,
+        ..relative.clone()
+    };
+    let items: Vec<Item> = (0..data.samples.len())
+        .filter(|&i| data.remaining(i) > 0)
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect();
+    let (rel, abs) = (
+        relative.build(&items, None).unwrap(),
+        absolute.build(&items, None).unwrap(),
+    );
+    let mut differ = 0;
+    for (row, it) in items.iter().enumerate() {
+        let future = data.future(it.index);
+        let goal = data.goal(it.index);
+        let n = rel.lengths[row];
+        assert_eq!(n, future.len());
+        for (j, want) in future.iter().enumerate() {
+            let at = (row * rel.traj_len + j) * 20;
+            let y = &rel.trajectory[at..at + 20];
+            let back = relative
+                .norms
+                .denormalize_trajectory_state(y, Some(&goal[..]), n - 1 - j)
+                .unwrap();
+            let err = back
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(
+                err < 1e-5,
+                "row {row} step {j}: decoded {back:?}, demonstrated {want:?}"
+            );
+            differ += usize::from(y != &abs.trajectory[at..at + 20]);
+        }
+    }
+    assert!(differ > 0, "goal-relative targets equal the absolute ones");
 }
 
 #[test]
