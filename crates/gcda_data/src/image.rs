@@ -2,7 +2,7 @@
 //!
 //! Encoding uses the png crate's `Fast` compression (fdeflate) with the `Sub` filter: on
 //! rendered 128x72 scenes it is the fastest filtered choice to decode and 38% smaller than `Up`
-//! (measurements in the crate README). Decoding accepts any PNG LeRobot/PIL could have written
+//! (measurements in docs/benchmarks.md). Decoding accepts any PNG LeRobot/PIL could have written
 //! (RGB, RGBA, grey, palette, 16-bit) and converts it to 8-bit RGB, as PIL's `.convert("RGB")`.
 
 use crate::error::{DataError, Result};

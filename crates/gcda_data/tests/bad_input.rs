@@ -432,11 +432,10 @@ fn a_damaged_self_checksum_key_is_an_error() {
     assert!(e.contains("gcda.json") && e.contains("self_sha256"), "{e}");
 }
 
-/// Found by the proptest (one case in ~10^5): one byte of a data page header changed
-/// (offset 5995 of the fixture's first data file, 0x03 -> 0xC9) made parquet 60's
-/// `skip_records` loop forever when a random-access read skipped the rows after the one it
-/// wanted; the reader no longer skips rows. Reading must end (in an error or not) and
-/// validation must fail.
+/// One byte of a data page header changed (offset 5995 of the fixture's first data file,
+/// 0x03 -> 0xC9; the proptest reaches such a case about once in 10^5) makes parquet 60's
+/// `skip_records` loop forever when a read skips rows, which is why the reader never skips rows.
+/// Reading must end (in an error or not) and validation must fail.
 #[test]
 fn a_corrupt_page_header_ends_in_an_error_not_a_hang() {
     let (t, root) = copy(false);

@@ -1,5 +1,5 @@
 //! Episode collection: run an expert, record every 5 Hz tick as a [`Frame`], label it, score it,
-//! and hand the [`Episode`] to a caller-supplied sink (the lead wires the dataset writer there).
+//! and hand the [`Episode`] to a caller-supplied sink (`gcda sim collect` passes the dataset writer).
 //!
 //! Each frame holds the global stereo image, the foveated stereo window at the recorded gaze,
 //! the executed state `s_t`, `a_t = s_{t+1} - s_t` (zero on the last frame), the gaze, the

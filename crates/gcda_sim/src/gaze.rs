@@ -16,7 +16,7 @@
 //! are correlated the way fixations are. Why it matters: the foveated crop is taken at the
 //! recorded gaze, so with a perfect tracker the target sits exactly at the crop's centre in every
 //! training frame and the action networks can ignore it; at test time the crop is centred on the
-//! *predicted* gaze, which is never exact (measured in closed loop: 15-50 px at the sim preset).
+//! *predicted* gaze, which is never exact (closed-loop gaze errors: docs/benchmarks.md).
 
 use crate::camera::StereoRig;
 use gcda_types::Gaze;

@@ -504,11 +504,11 @@ pub fn add_thin(
     }
 }
 
-/// Most placement draws per distractor. The first 30 are what placement always used (so every
-/// scene whose distractors fitted in 30 draws is unchanged); the rest make 7 distractors (the
-/// paper's robustness experiments) place reliably: rejection sampling on the 0.7 x 0.4 m area with
-/// 9-12 cm clearance fills well under half of it at 7 objects plus the avoided points. (30 draws
-/// already placed 7 in every scene of `tests/distractors.rs`; the bound is a margin.)
+/// Most placement draws per distractor, so that 7 distractors (the paper's robustness
+/// experiments) place reliably: rejection sampling on the 0.7 x 0.4 m area with 9-12 cm clearance
+/// fills well under half of it at 7 objects plus the avoided points. 30 draws place 7 in every
+/// scene of `tests/distractors.rs`; the bound is a margin, and a scene whose distractors each fit
+/// within 30 draws is the same under any bound of 30 or more.
 const PLACEMENT_TRIES: usize = 2000;
 
 /// Adds `n` distractor objects on the table, kept at least `clear_m` from each point in `avoid`

@@ -64,13 +64,13 @@
 //!   pull (across the strip) loads the links across (shear 0.5-0.65 x peel): the strip tears (in
 //!   `tests/neck.rs` two of its own links, after two segments peeled) with its bottom still on
 //!   the pulp, so the neck is opened but not entirely peeled (0.5).
-//! - **Crushing**: unchanged, the neck collider still breaks when both right fingers squeeze it
-//!   harder than its crush force (8-10 N) for 10 ms (see [`crate::objects`]); a crushed neck
-//!   no longer collides with the fingers and the hand loses it.
+//! - **Crushing**: as in the other subtasks, the neck collider breaks when both right fingers
+//!   squeeze it harder than its crush force (8-10 N) for 10 ms (see [`crate::objects`]); a
+//!   crushed neck does not collide with the fingers, so the hand loses it.
 //!
 //! The neck body has the strips' density (6 g/cm^3) for the same solver reason as the
 //! segments; it collides with what the banana collides with (not the banana or the strips).
-//! The Reach*/Peel* start states ("after PeelNeck") still remove the neck and start from opened
+//! The Reach*/Peel* start states ("after PeelNeck") remove the neck and start from opened
 //! flaps: they are built, not the outcome of a simulated PeelNeck.
 
 use crate::objects::{Banana, BananaShape};

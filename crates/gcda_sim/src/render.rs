@@ -176,9 +176,9 @@ pub struct RenderOptions {
 /// image: the hand's shadow falls below it in the image and meets the fingertips when they touch
 /// the table. Without them the last centimetre of a descent is invisible from one view: at the
 /// `sim` preset a 12 mm height change moves the fingertips ~2 px in the image, the same as a
-/// 12 mm move away from the camera, and stereo disparity changes by ~0.2 px (why PickCoin's
-/// local network stopped above the coin without them). Cost: one shadow ray per lit
-/// hit, ~20% of a global render (`cargo bench -p gcda_sim --bench step`).
+/// 12 mm move away from the camera, and stereo disparity changes by ~0.2 px (without them
+/// PickCoin's local network stops above the coin: docs/benchmarks.md). Cost: one shadow ray per
+/// lit hit, ~20% of a global render (`cargo bench -p gcda_sim --bench step`).
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
@@ -868,8 +868,8 @@ mod tests {
     use crate::{CollectConfig, tasks};
     use gcda_types::{ArmSide, SubtaskId, TaskId};
 
-    /// The renderer before the speed-ups: one `cast_ray_and_get_normal` per pixel on the whole
-    /// query pipeline, the shadow ray as `shade` casts it.
+    /// The reference renderer the culled one must equal: one `cast_ray_and_get_normal` per pixel
+    /// on the whole query pipeline, the shadow ray as `shade` casts it.
     fn shade_reference(world: &PhysicsWorld, ray: &Ray, opts: &RenderOptions, light: Vector) -> [f32; 3] {
         let qp = world.query_pipeline();
         let Some((h, hit)) = qp.cast_ray_and_get_normal(ray, opts.max_distance_m, true) else {

@@ -1,5 +1,6 @@
 //! Known and novel backdrops (the paper's robustness experiment): the two cloth sets never share a
-//! look, scenes use the configured set, and the known set is what every subtask drew before.
+//! look, and scenes use the configured set (known cloths are plain or checkered, novel ones plain
+//! or striped).
 
 use gcda_sim::collect::CollectConfig;
 use gcda_sim::objects::{Backdrop, random_table_in};

@@ -129,7 +129,8 @@ fn letting_go_mid_carry_drops_the_bowl() {
 }
 
 /// The UR5's nearest-branch IK can flip a joint by pi within one tick; Move's carry must never
-/// do that (it flung the bowl when the tray was far across the table).
+/// do that (the flip flings the bowl; the start keeps bowl and tray on either side of the centre
+/// line so that neither hand reaches far across).
 #[test]
 fn move_path_never_flips_the_arms() {
     let cfg = no_images();

@@ -423,7 +423,7 @@ fn episodes_can_share_one_banana() {
 
 /// A tick the robot refuses (here PeelRight's elbow would turn 0.642 rad, over the UR5's 0.628 rad
 /// per tick: episode 37 of collection seed 11) is held and recorded, and the demonstration goes
-/// on: it used to abort the whole `gcda sim collect` run, and a resumed run stopped at the same
+/// on: a refused tick must not abort `gcda sim collect`, whose resumed run would stop at the same
 /// episode again.
 #[test]
 fn a_refused_tick_is_held_and_the_demonstration_goes_on() {
@@ -441,7 +441,7 @@ fn a_refused_tick_is_held_and_the_demonstration_goes_on() {
 
 /// The same while a start state is built: PeelLeft's start replays the ReachLeft demonstration of
 /// its seed unrecorded, and episode 12 of seed 11 has, in its reach, a refused tick (the wrist would
-/// turn 3.04 rad), which used to fail the PeelLeft episode's setup and abort its collection.
+/// turn 3.04 rad), which must not fail the PeelLeft episode's setup and abort its collection.
 #[test]
 fn a_refused_tick_while_building_a_start_state_holds_too() {
     // The episode is recorded (the peel itself fails from that start: score 0, kept as any failed

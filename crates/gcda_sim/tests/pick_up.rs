@@ -214,8 +214,8 @@ fn both_are_global_only_and_deterministic() {
 }
 
 /// The UR5's nearest-branch IK can flip the shoulder and wrist within one tick near a wrist
-/// singularity; PickUp's path (table grasp -> held pose) must never do that (it flung the banana
-/// out of the grip before its end box was moved left).
+/// singularity; PickUp's path (table grasp -> held pose) must never do that (the flip flings the
+/// banana out of the grip; `PICK_UP_END` keeps the path away from the singularity).
 #[test]
 fn pick_up_path_never_flips_the_arm() {
     let cfg = no_images();

@@ -12,8 +12,8 @@
 //! (`Command::Delta` of the same step per tick, from the executed state); keep the constants
 //! equal. No `(Banana, Push)` setup is provided: in the independent start states the left grip is
 //! a rigid joint, which a push would fight instead of turning the banana in the hand as the real
-//! gripper lets it (tried from PeelNeck's start, seeds 0-5: the push bent the hinged neck open
-//! every time); the consecutive run loosens the grip for the push (`super::consecutive`).
+//! gripper lets it (from PeelNeck's start, seeds 0-5, the push bends the hinged neck open every
+//! time); the consecutive run loosens the grip for the push (`super::consecutive`).
 //! PeelNeck's start state places the push's outcome directly: the banana turned in the left grip
 //! (about the grip point) so that the right hand's grip point on the neck sits 30 mm further in
 //! `-x`, the right hand closed on it.

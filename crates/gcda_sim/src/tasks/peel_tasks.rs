@@ -187,8 +187,8 @@ impl Stage {
 /// and pulp is the lower one, as the paper names ReachLeft's effective end-effector. The 5-8 cm
 /// lift keeps the now horizontal banana above objects on the table (at most 8 cm high).
 ///
-/// Known limit: a version that also turned the hand to point away from the robot (neck towards
-/// the right hand) tore the left strip at spawn for reasons not found yet (see the README).
+/// Known limit: the roll does not also yaw the hand (neck towards the right arm): with that yaw
+/// the left arm's path crosses its wrist singularity and the strip tears (see the README).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Repose {
     /// Roll about the left tool's `z` axis after the turn, radians.
@@ -573,9 +573,9 @@ struct PeelExpert {
     pull: Option<ClosedPull>,
     /// Hold the closed pinch one more tick before the pull (PeelRight). PeelLeft starts pulling
     /// at the tick the gripper is closed: paper-silent; every held tick adds actuation noise and
-    /// creep to a rigid 6 N pinch on a flap hinged at a joint that tears at 1-1.7 N of shear; in a
-    /// trial (8 episodes of seed 6006) the held tick tore the first link in 2 episodes (score
-    /// 0.5) that peel fully without it. PeelRight keeps it (its episodes stay as they were).
+    /// creep to a rigid 6 N pinch on a flap hinged at a joint that tears at 1-1.7 N of shear; over
+    /// 8 episodes of seed 6006 the held tick tore the first link in 2 episodes (score 0.5) that
+    /// peel fully without it. PeelRight keeps the held tick.
     hold_closed: bool,
     left: ArmTarget,
     last: ArmTarget,
