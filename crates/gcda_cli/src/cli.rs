@@ -22,7 +22,8 @@ pub struct Cli {
 pub enum Command {
     /// List tasks and their subtasks with the paper's Table I columns.
     Tasks(crate::commands::tasks::TasksArgs),
-    /// The main job on the built-in simulator (collect, validate, pictures, replay, report).
+    /// The main job on the built-in simulator: collect demonstrations, train, run closed-loop trials
+    /// on unseen scenes, write report.md.
     Quickstart(crate::commands::quickstart::QuickstartArgs),
     /// The built-in simulated dual-UR5 bench: collect demonstrations, render scenes, replay episodes.
     Sim(crate::commands::sim::SimArgs),

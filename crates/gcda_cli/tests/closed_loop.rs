@@ -251,6 +251,7 @@ fn coin_trials<'a>() -> TrialOptions<'a> {
         rrd: None,
         max_steps: 12,
         oracle_gaze: false,
+        idle_arm: Default::default(),
         scene: Default::default(),
     }
 }

@@ -17,6 +17,8 @@
 //! - A reactive (`Step`) global network in a subtask that ends on trajectory end has no trajectory;
 //!   its subtask ends when the measured state is within `goal_reached_m` of its predicted goal.
 //! - A policy error or too many consecutive safety holds abort the subtask with the robot holding.
+//! - [`IdleArm`]: what the arm that Table I does not name does. The paper executes the networks'
+//!   output for both arms; [`IdleArm::Hold`] keeps that arm where the subtask found it instead.
 //!
 //! The controller is pure: no clock, no I/O. The in-process loop ([`crate::run`]) and a policy
 //! server both call [`SubtaskController::decide`], so they produce identical commands.
@@ -27,8 +29,8 @@ use crate::policy::{PolicyInput, PolicyOutput, SubtaskPolicy};
 use crate::safety::{SafetyConfig, SafetyEvent, SafetyFilter};
 use crate::views::{fovea_view, global_view};
 use gcda_types::{
-    ActionType, ArmSide, BimanualState, Command, EndCondition, Gaze, HardToReachCase, NetworkType,
-    Observation, SubtaskSpec, VisionPreset,
+    ActionType, ArmAction, ArmSide, ArmState, BimanualState, Command, EndCondition, Gaze, HardToReachCase,
+    NetworkType, Observation, SubtaskSpec, VisionPreset,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -58,6 +60,49 @@ pub struct ControllerConfig {
     /// object more than 2 cm above the table.
     #[serde(default = "default_lifted_m")]
     pub lifted_m: f32,
+    /// What the arm that the subtask's Table I row does not name as effective does (subtasks that
+    /// name one; where both arms act, as in Move, both always follow the networks).
+    #[serde(default)]
+    pub idle_arm: IdleArm,
+}
+
+/// What the arm that a subtask does not name as effective does while the subtask runs.
+///
+/// In every simulated banana subtask the expert moves one arm only (the other stays within
+/// 1.1 mm, the actuation noise, over 6-350 episodes per subtask), so the demonstrations teach the
+/// networks to predict "stay" for the idle arm, and whatever they predict instead is error: in
+/// GraspNeck, PeelNeck, Reach* and Peel* the idle arm holds the banana, so its error moves the
+/// target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IdleArm {
+    /// Both arms execute the networks' output (the paper).
+    #[default]
+    Follow,
+    /// The idle arm holds the pose and gripper it had at the subtask's first tick; its part of
+    /// every planned state, predicted goal and local action is replaced by "stay".
+    Hold,
+}
+
+impl std::fmt::Display for IdleArm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            IdleArm::Follow => "follow",
+            IdleArm::Hold => "hold",
+        })
+    }
+}
+
+impl std::str::FromStr for IdleArm {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "follow" => Ok(IdleArm::Follow),
+            "hold" => Ok(IdleArm::Hold),
+            other => Err(format!("idle arm `{other}`: expected `follow` or `hold`")),
+        }
+    }
 }
 
 fn default_lifted_m() -> f32 {
@@ -78,6 +123,7 @@ impl ControllerConfig {
             gripper_closed_threshold: 0.9,
             goal_reached_m: 0.01,
             lifted_m: default_lifted_m(),
+            idle_arm: IdleArm::default(),
         }
     }
 }
@@ -177,6 +223,8 @@ pub struct SubtaskController {
     consecutive_holds: usize,
     /// Height of the effective hand when its gripper closed (for `GripperClosedAndLifted`).
     closed_at_z: Option<f32>,
+    /// The idle arm and the state it holds ([`IdleArm::Hold`]), taken at the first tick.
+    held: Option<(ArmSide, ArmState)>,
     status: Status,
 }
 
@@ -194,6 +242,7 @@ impl SubtaskController {
             step: 0,
             consecutive_holds: 0,
             closed_at_z: None,
+            held: None,
             status: Status::Running,
         }
     }
@@ -300,6 +349,12 @@ impl SubtaskController {
                 self.closed_at_z = None;
             }
         }
+        if self.held.is_none()
+            && self.config.idle_arm == IdleArm::Hold
+            && let Some(arm) = self.spec.effective_arm
+        {
+            self.held = Some((arm.other(), *obs.state.get(arm.other())));
+        }
         let preset = self.config.preset;
         let global = global_view(&obs.raw_images, &preset);
         let gaze = policy.gaze(&global)?;
@@ -348,17 +403,24 @@ impl SubtaskController {
                 }
             };
             match out {
-                PolicyOutput::Trajectory { goal, states } => {
+                PolicyOutput::Trajectory { goal, mut states } => {
                     if states.is_empty() {
                         return Err(PolicyError::new("plan", "trajectory has no states"));
                     }
-                    self.goal = Some(goal);
+                    self.goal = Some(self.hold_state(goal));
+                    for s in &mut states {
+                        *s = self.hold_state(*s);
+                    }
                     report.new_plan = Some(states.clone());
                     self.plan = states.into();
                     self.plan_type = Some(kind);
                 }
-                PolicyOutput::Step { goal, action } => {
-                    self.goal = goal;
+                PolicyOutput::Step { goal, mut action } => {
+                    self.goal = goal.map(|g| self.hold_state(g));
+                    if let Some((arm, _)) = self.held {
+                        *action.get_mut(arm) = ArmAction::default();
+                    }
+                    let goal = self.goal;
                     self.plan_type = None;
                     let reached = goal.is_some_and(|g| within(&obs.state, &g, self.config.goal_reached_m));
                     if kind == ActionType::Global && self.ends_on_trajectory() && reached {
@@ -380,6 +442,14 @@ impl SubtaskController {
             };
         }
         Ok(Some(Command::PoseTarget(next)))
+    }
+
+    /// `state` with the idle arm's part replaced by the state it holds ([`IdleArm::Hold`]).
+    fn hold_state(&self, mut state: BimanualState) -> BimanualState {
+        if let Some((arm, held)) = self.held {
+            *state.get_mut(arm) = held;
+        }
+        state
     }
 
     /// Whether the global phase is the subtask's last phase and its end is the trajectory's end.

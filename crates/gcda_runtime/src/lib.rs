@@ -25,7 +25,7 @@ pub mod sequencer;
 pub mod testing;
 pub mod views;
 
-pub use controller::{ControllerConfig, Decision, EndReason, Status, SubtaskController, TickReport};
+pub use controller::{ControllerConfig, Decision, EndReason, IdleArm, Status, SubtaskController, TickReport};
 pub use error::{PolicyError, RuntimeError};
 pub use latch::ActionTypeLatch;
 pub use policy::{PolicyInput, PolicyOutput, SubtaskPolicy};

@@ -124,6 +124,9 @@ pub struct Scripted {
     pub local_first: bool,
     /// Local steps raise the hand by this much per tick once the gripper is closed (a pick).
     pub lift_per_tick_m: f32,
+    /// Every planned state, goal and local step also moves the left (idle) arm by this much
+    /// along y: the prediction error of an arm the subtask does not use.
+    pub left_drift_m: f32,
     /// The robot's last observed state.
     pub seen: Seen,
 }
@@ -140,6 +143,7 @@ impl Scripted {
             local_nan: false,
             local_first: false,
             lift_per_tick_m: 0.0,
+            left_drift_m: 0.0,
         }
     }
     fn dist(&self, s: &BimanualState) -> f32 {
@@ -148,6 +152,7 @@ impl Scripted {
     fn goal(&self, s: &BimanualState) -> BimanualState {
         let mut g = *s;
         g.right.pose.position_m[0] = self.target_x;
+        g.left.pose.position_m[1] += self.left_drift_m;
         g
     }
 }
@@ -207,6 +212,7 @@ impl SubtaskPolicy for Scripted {
                     x.right.pose.position_m[a] +=
                         f * (stop.right.pose.position_m[a] - s.right.pose.position_m[a]);
                 }
+                x.left.pose.position_m[1] += f * self.left_drift_m;
                 x
             })
             .collect();
@@ -229,6 +235,7 @@ impl SubtaskPolicy for Scripted {
         }
         let d = self.dist(input.state);
         a.right.delta_position_m[0] = d.clamp(-0.01, 0.01);
+        a.left.delta_position_m[1] = self.left_drift_m;
         if d.abs() < 0.003 || self.local_first {
             a.right.delta_gripper = 1.0 - input.state.right.gripper;
         }

@@ -4,7 +4,7 @@
 
 use gcda_runtime::testing::{PointRobot, Scripted};
 use gcda_runtime::{
-    ControllerConfig, EndReason, PolicyError, SafetyEvent, Status, SubtaskController, SubtaskPolicy,
+    ControllerConfig, EndReason, IdleArm, PolicyError, SafetyEvent, Status, SubtaskController, SubtaskPolicy,
     run_subtask,
 };
 use gcda_types::{ActionType, Command, ManualClock, SubtaskId, VisionPreset};
@@ -315,4 +315,44 @@ fn a_subtask_is_reported_after_its_last_command_was_sent() {
         .collect();
     assert_eq!(seen_at_end, expected);
     assert_eq!(sent.get(), run.ticks.len());
+}
+
+#[test]
+fn a_held_idle_arm_stays_where_the_subtask_found_it() {
+    // GraspNeck names the right arm; the scripted networks also move the left arm 5 mm per
+    // planned state and local step. Followed, the left hand wanders; held, it stays, and the
+    // right arm's work is unchanged.
+    let run_with = |idle_arm| {
+        let mut robot = PointRobot::new(-0.2);
+        let start = robot.state.left;
+        let mut policy = Scripted::new(0.1, &robot.seen);
+        policy.left_drift_m = 0.005;
+        let config = ControllerConfig {
+            idle_arm,
+            ..ControllerConfig::for_preset(VisionPreset::SIM)
+        };
+        let mut ctl = SubtaskController::new(SubtaskId::GraspNeck.spec(), config);
+        let out = run_subtask(&mut robot, &mut ManualClock::default(), &mut ctl, &mut policy);
+        assert_eq!(
+            out.status,
+            Status::Done {
+                reason: EndReason::GripperClosed
+            }
+        );
+        assert!((robot.state.right.pose.position_m[0] - 0.1).abs() < 0.003);
+        let moved = robot.state.left.pose.position_m[1] - start.pose.position_m[1];
+        let goal_moved = out
+            .ticks
+            .iter()
+            .filter_map(|t| t.predicted_goal)
+            .map(|g| (g.left.pose.position_m[1] - start.pose.position_m[1]).abs())
+            .fold(0.0f32, f32::max);
+        (moved, goal_moved)
+    };
+    let (followed, followed_goal) = run_with(IdleArm::Follow);
+    assert!(followed > 0.02, "the left hand moved {followed} m");
+    assert!(followed_goal > 0.004, "{followed_goal}");
+    let (held, held_goal) = run_with(IdleArm::Hold);
+    assert!(held.abs() < 1e-6, "the held left hand moved {held} m");
+    assert!(held_goal < 1e-6, "{held_goal}");
 }

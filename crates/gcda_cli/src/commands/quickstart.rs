@@ -1,15 +1,16 @@
 //! `gcda quickstart`: the main job on the built-in simulator, end to end.
 //!
-//! Collect a PickCoin (G->L) dataset with the scripted expert, validate it, draw a contact sheet and
-//! a scene picture, replay a demonstration open-loop both ways (the drift the paper's
-//! trajectory-based global action avoids), train every network PickCoin needs at the `sim` preset
-//! (gaze, global, local, ATC), run closed-loop trials of Algorithm 1 with them, and write
-//! `report.md` with the score table. Every stage resumes: run it again after a kill.
+//! Collect a dataset of one subtask with the scripted expert (GraspBanana by default, PickCoin for
+//! the G->L pipeline), validate it, draw a contact sheet and a scene picture, replay a
+//! demonstration open-loop both ways (the drift the paper's trajectory-based global action avoids),
+//! train every network the subtask needs at the `sim` preset, run closed-loop trials of
+//! Algorithm 1 with them on unseen scenes, and write `report.md` with the score table. Every stage
+//! resumes: run it again after a kill.
 
 use crate::commands::run::{TrialOptions, closed_loop_trials, gaze_error_line, score_table};
 use crate::commands::sim::{ReplayMode, collect, render_scene, replay};
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use gcda_policy::Method;
 use gcda_policy::deploy::TrainedProvider;
 use gcda_policy::method::Preset;
@@ -21,52 +22,172 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+/// The subtask the quickstart learns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum QuickstartSubtask {
+    /// GraspBanana (Global): the left hand grasps the banana on the table; gaze predictor and
+    /// global-action network. At the defaults its policy succeeds in most unseen scenes.
+    GraspBanana,
+    /// PickCoin (G->L): the right hand picks a coin; gaze, ATC, global and local networks. Its
+    /// policy does not succeed yet at this budget (the coin is ~1.5 px in the global image).
+    PickCoin,
+}
+
+impl QuickstartSubtask {
+    fn ids(self) -> (TaskId, SubtaskId) {
+        match self {
+            QuickstartSubtask::GraspBanana => (TaskId::Banana, SubtaskId::GraspBanana),
+            QuickstartSubtask::PickCoin => (TaskId::PickCoin, SubtaskId::PickCoin),
+        }
+    }
+
+    /// Demonstrations collected where `--episodes` is not given.
+    fn default_episodes(self) -> usize {
+        match self {
+            QuickstartSubtask::GraspBanana => GRASP_BANANA_EPISODES,
+            QuickstartSubtask::PickCoin => 80,
+        }
+    }
+
+    /// Action-network epochs where `--epochs` is not given.
+    fn default_epochs(self) -> usize {
+        match self {
+            QuickstartSubtask::GraspBanana => GRASP_BANANA_GLOBAL_EPOCHS,
+            QuickstartSubtask::PickCoin => 4,
+        }
+    }
+
+    /// The fovea margin recorded around every crop: GraspBanana trains with the crop-position
+    /// shift (`gcda train --crop-shift-px`), which needs it; PickCoin keeps the plain crop its
+    /// local network was measured with.
+    fn fovea_margin(self) -> u32 {
+        match self {
+            QuickstartSubtask::GraspBanana => 16,
+            QuickstartSubtask::PickCoin => 0,
+        }
+    }
+
+    /// The training schedule for `epochs` action-network epochs.
+    fn schedule(self, epochs: usize) -> Schedule {
+        let (_, subtask) = self.ids();
+        let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
+        let epochs = epochs.max(1);
+        match self {
+            QuickstartSubtask::GraspBanana => {
+                schedule.action = epochs;
+                schedule.global = Some(epochs);
+                schedule.gaze = (epochs / 2).max(1);
+            }
+            QuickstartSubtask::PickCoin => {
+                schedule.action = epochs;
+                schedule.gaze = epochs;
+                schedule.classifier = (epochs / 6).max(1);
+                schedule.global = Some((epochs * 5 / 12).max(1));
+            }
+        }
+        schedule
+    }
+}
+
+/// GraspBanana demonstrations of the default quickstart.
+const GRASP_BANANA_EPISODES: usize = 350;
+/// GraspBanana global-action epochs of the default quickstart (the gaze predictor gets half).
+const GRASP_BANANA_GLOBAL_EPOCHS: usize = 6;
+
 /// Arguments of `gcda quickstart`.
 #[derive(Debug, Args)]
 pub struct QuickstartArgs {
     /// Run directory (dataset, pictures, report).
     #[arg(long, default_value = "runs/quickstart")]
     pub out: PathBuf,
-    /// PickCoin demonstrations to collect. The defaults (80 demonstrations, 4 epochs) keep the
-    /// quickstart within 15 minutes on a 2-core CPU (docs/benchmarks.md); `--episodes 120
-    /// --epochs 12` is the fuller run.
-    #[arg(long, default_value_t = 80)]
-    pub episodes: usize,
-    /// Closed-loop trials (scenes unseen in training).
-    #[arg(long, default_value_t = 20)]
-    pub trials: usize,
-    /// Epochs of the local-action network and the gaze predictor (the ATC gets 1/6, at least 1,
-    /// and the global-action network 5/12, at least 1: both reach their best validation figures
-    /// early).
-    #[arg(long, default_value_t = 4)]
-    pub epochs: usize,
+    /// The subtask to learn. The defaults of `--episodes`, `--epochs` and `--trials` keep the
+    /// quickstart within 15 minutes on a 2-core CPU (docs/benchmarks.md).
+    #[arg(long, value_enum, default_value_t = QuickstartSubtask::GraspBanana)]
+    pub subtask: QuickstartSubtask,
+    /// The fuller run behind the results table instead of the 15-minute one: 400 demonstrations,
+    /// every network at `gcda train`'s schedule for the `sim` preset, 50 trials (GraspBanana's
+    /// training alone takes about 14 minutes on a 2-core CPU). `--episodes`, `--epochs` and
+    /// `--trials` still override.
+    #[arg(long)]
+    pub full: bool,
+    /// Demonstrations to collect [default: 350 for grasp-banana, 80 for pick-coin; 400 with
+    /// --full].
+    #[arg(long, value_parser = parse_positive)]
+    pub episodes: Option<usize>,
+    /// Closed-loop trials on scenes unseen in training [default: 20; 50 with --full].
+    #[arg(long, value_parser = parse_positive)]
+    pub trials: Option<usize>,
+    /// Epochs of the action networks [default: 6 for grasp-banana, whose gaze predictor gets
+    /// half; 4 for pick-coin, whose local network and gaze predictor get them, the ATC 1/6 and
+    /// the global network 5/12, at least 1 each; with --full, `gcda train`'s schedule].
+    #[arg(long, value_parser = parse_positive)]
+    pub epochs: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 
+/// Demonstrations of `--full`.
+const FULL_EPISODES: usize = 400;
+/// Closed-loop trials of `--full`.
+const FULL_TRIALS: usize = 50;
+/// Closed-loop trials of the default quickstart.
+const TRIALS: usize = 20;
+
+/// A count of at least 1: zero demonstrations, epochs or trials cannot mean anything.
+fn parse_positive(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("not a whole number: {e}")),
+    }
+}
+
+impl QuickstartArgs {
+    /// Demonstrations to collect.
+    fn episodes(&self) -> usize {
+        match (self.episodes, self.full) {
+            (Some(n), _) => n,
+            (None, true) => FULL_EPISODES,
+            (None, false) => self.subtask.default_episodes(),
+        }
+    }
+
+    /// Closed-loop trials.
+    fn trials(&self) -> usize {
+        self.trials
+            .unwrap_or(if self.full { FULL_TRIALS } else { TRIALS })
+    }
+
+    /// The training schedule.
+    fn schedule(&self) -> Schedule {
+        match (self.epochs, self.full) {
+            (None, true) => Schedule::for_preset(Preset::Sim, self.subtask.ids().1),
+            (epochs, _) => self
+                .subtask
+                .schedule(epochs.unwrap_or(self.subtask.default_epochs())),
+        }
+    }
+}
+
 /// Runs the quickstart.
 pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
-    let (task, subtask, preset) = (TaskId::PickCoin, SubtaskId::PickCoin, VisionPreset::SIM);
+    let (task, subtask) = args.subtask.ids();
+    let preset = VisionPreset::SIM;
+    let episodes = args.episodes();
+    let n_trials = args.trials();
     let data = args.out.join("data");
     let pictures = args.out.join("pictures");
     std::fs::create_dir_all(&pictures).with_context(|| format!("creating {}", pictures.display()))?;
 
     println!(
-        "[1/6] collecting {} {subtask} demonstrations (sim preset) into {}",
-        args.episodes,
+        "[1/6] collecting {episodes} {subtask} demonstrations (sim preset) into {}",
         data.display()
     );
-    let c = collect(
-        task,
-        subtask,
-        args.episodes,
-        args.seed,
-        &gcda_sim::CollectConfig::new(preset),
-        &data,
-        true,
-    )?;
+    let mut collect_config = gcda_sim::CollectConfig::new(preset);
+    collect_config.fovea_margin = args.subtask.fovea_margin();
+    let c = collect(task, subtask, episodes, args.seed, &collect_config, &data, true)?;
     println!(
         "      {} episodes, expert success {:.0}%, mean score {:.3}{}",
         c.total,
@@ -101,18 +222,9 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     );
 
     let models = args.out.join("train");
-    let mut schedule = Schedule::for_preset(Preset::Sim, subtask);
-    schedule.action = args.epochs.max(1);
-    schedule.gaze = args.epochs.max(1);
-    schedule.classifier = (args.epochs / 6).max(1);
-    let global_epochs = (args.epochs * 5 / 12).max(1);
-    schedule.global = Some(global_epochs);
+    let schedule = args.schedule();
     println!(
-        "[5/6] training gaze, ATC, global and local networks (sim preset; epochs {}/{}/{}/{}) into {}",
-        schedule.gaze,
-        schedule.classifier,
-        global_epochs,
-        schedule.action,
+        "[5/6] training every network {subtask} needs (sim preset) into {}",
         models.display()
     );
     let t_train = Instant::now();
@@ -137,13 +249,16 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     .context("training")?;
     let train_s = t_train.elapsed().as_secs_f64();
     for n in &summary.networks {
-        println!("      {:<7} {}", n.name, n.best_val_text(3));
+        println!(
+            "      {:<7} {} epochs, {}",
+            n.name,
+            n.state.epochs_done,
+            n.best_val_text(3)
+        );
     }
+    let trained: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();
 
-    println!(
-        "[6/6] {} closed-loop trials of Algorithm 1 on unseen scenes",
-        args.trials
-    );
+    println!("[6/6] {n_trials} closed-loop trials of Algorithm 1 on unseen scenes");
     let mut provider = TrainedProvider::load(std::slice::from_ref(&models), &gcda_nn::cpu_device())
         .context("loading the trained models")?;
     let t_trials = Instant::now();
@@ -155,13 +270,14 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         &TrialOptions {
             preset,
             seed: trial_seed,
-            trials: args.trials,
+            trials: n_trials,
             progress: true,
             trace: Some(&traces),
             record: None,
             rrd: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
+            idle_arm: Default::default(),
             scene: Default::default(),
         },
     )?;
@@ -207,7 +323,8 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     );
     let _ = writeln!(
         md,
-        "| training (gaze, ATC, global, local) | {train_s:.0} s, see below |"
+        "| training ({}) | {train_s:.0} s, see below |",
+        trained.join(", ")
     );
     let _ = writeln!(
         md,
@@ -236,7 +353,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     if !trials.is_empty() {
         let _ = writeln!(
             md,
-            "The first trial: the hand's offset from the coin per axis (shaded: local actions; dots: the predicted goal), the gripper, and the predicted gaze's distance from the coin's projection.\n\n![trial 0](traces/trial_000.svg)\n"
+            "The first trial: the hand's offset from the target per axis (shaded: local actions; dots: the predicted goal), the gripper, and the predicted gaze's distance from the target's projection.\n\n![trial 0](traces/trial_000.svg)\n"
         );
     }
     for f in &files {
@@ -255,4 +372,59 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         t0.elapsed().as_secs_f64()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Command};
+    use clap::Parser;
+
+    fn parse(args: &[&str]) -> Result<QuickstartArgs, clap::Error> {
+        let cli = Cli::try_parse_from([&["gcda", "quickstart"], args].concat())?;
+        match cli.command {
+            Command::Quickstart(a) => Ok(a),
+            other => panic!("parsed as {other:?}"),
+        }
+    }
+
+    #[test]
+    fn defaults_are_the_fifteen_minute_grasp_banana_run() {
+        let a = parse(&[]).unwrap();
+        assert_eq!(a.subtask, QuickstartSubtask::GraspBanana);
+        assert_eq!((a.episodes(), a.trials()), (350, 20));
+        let s = a.schedule();
+        assert_eq!((s.global, s.gaze), (Some(6), 3));
+        assert_eq!(a.subtask.fovea_margin(), 16);
+    }
+
+    #[test]
+    fn full_takes_the_training_schedule_and_fifty_trials() {
+        let a = parse(&["--full"]).unwrap();
+        assert_eq!((a.episodes(), a.trials()), (FULL_EPISODES, FULL_TRIALS));
+        assert_eq!(
+            a.schedule(),
+            Schedule::for_preset(Preset::Sim, SubtaskId::GraspBanana)
+        );
+        let a = parse(&["--full", "--episodes", "7", "--epochs", "2", "--trials", "3"]).unwrap();
+        assert_eq!((a.episodes(), a.trials()), (7, 3));
+        assert_eq!(a.schedule().global, Some(2));
+    }
+
+    #[test]
+    fn pick_coin_keeps_its_own_defaults() {
+        let a = parse(&["--subtask", "pick-coin"]).unwrap();
+        assert_eq!(a.episodes(), 80);
+        let s = a.schedule();
+        assert_eq!((s.action, s.gaze, s.classifier, s.global), (4, 4, 1, Some(1)));
+        assert_eq!(a.subtask.fovea_margin(), 0);
+    }
+
+    #[test]
+    fn counts_of_zero_are_refused() {
+        for flag in ["--episodes", "--epochs", "--trials"] {
+            let e = parse(&[flag, "0"]).unwrap_err().to_string();
+            assert!(e.contains("at least 1"), "{flag}: {e}");
+        }
+    }
 }

@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_policy::deploy::TrainedProvider;
-use gcda_runtime::{ControllerConfig, PolicyProvider, PushConfig, Status, TaskController, run_task};
+use gcda_runtime::{ControllerConfig, IdleArm, PolicyProvider, PushConfig, Status, TaskController, run_task};
 use gcda_sim::{CollectConfig, SimRobot};
 use gcda_types::{
     Clock, Command, ManualClock, Observation, Robot, RobotError, SubtaskId, TaskId, VisionPreset,
@@ -73,6 +73,11 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
+    /// What the arm that the subtask's Table I row does not name as effective does: `follow`
+    /// executes the networks' output for both arms (the paper), `hold` keeps it where the subtask
+    /// found it (`gcda_runtime::IdleArm`).
+    #[arg(long, default_value_t = IdleArm::default())]
+    pub idle_arm: IdleArm,
     /// The simulator's backdrop, object and gripper (as `gcda sim collect`'s; evaluate with the
     /// gripper the demonstrations were recorded with).
     #[command(flatten)]
@@ -101,6 +106,8 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`super::oracle`]).
     pub oracle_gaze: bool,
+    /// What the arm the subtask does not name as effective does.
+    pub idle_arm: IdleArm,
     /// Backdrop, object and gripper of the simulated scenes.
     pub scene: SceneArgs,
 }
@@ -200,6 +207,7 @@ pub fn closed_loop_trials(
         rrd,
         max_steps,
         oracle_gaze,
+        idle_arm,
         scene,
     } = *options;
     let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
@@ -264,6 +272,7 @@ pub fn closed_loop_trials(
         };
         let config = ControllerConfig {
             max_steps,
+            idle_arm,
             ..ControllerConfig::for_preset(preset)
         };
         let mut controller = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
@@ -506,6 +515,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             rrd: args.rrd.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
+            idle_arm: args.idle_arm,
             scene: args.scene,
         },
     )?;
