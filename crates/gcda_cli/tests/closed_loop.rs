@@ -64,6 +64,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     .unwrap();
     let names: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();
     assert_eq!(names, ["gaze", "atc", "global", "local"]);
+    refused_at_the_paper_preset(&run);
 
     // Tiny networks see 128x72 images; the controller crops the sim preset's views for them.
     let device = gcda_nn::cpu_device();
@@ -235,6 +236,40 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
             "{} vs {} bytes",
             long.len(),
             short.len()
+        );
+    }
+}
+
+/// `gcda run` and `gcda serve` refuse a run trained for the sim preset's image sizes at
+/// `--preset paper` when they load it, naming the run and both presets; neither starts.
+fn refused_at_the_paper_preset(run: &Path) {
+    let models = run.to_str().unwrap();
+    let run_args = ["run", "--task", "pick-coin", "--sim", "--trials", "1"];
+    let serve_args = ["serve", "--task", "pick-coin", "--listen", "127.0.0.1:0"];
+    for args in [&run_args[..], &serve_args[..]] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
+            .args(args)
+            .args(["--models", models, "--preset", "paper"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let started = std::time::Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if started.elapsed() > std::time::Duration::from_secs(120) {
+                child.kill().unwrap();
+                panic!("`gcda {}` accepted a sim run at --preset paper", args[0]);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{err}");
+        assert!(
+            err.contains(models)
+                && err.contains("trained at preset `tiny`")
+                && err.contains("preset `paper`"),
+            "{err}"
         );
     }
 }

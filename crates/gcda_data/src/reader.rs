@@ -437,6 +437,13 @@ impl Dataset {
         if info.chunks_size == 0 {
             return Err(DataError::schema(&info_path, "chunks_size", "is 0"));
         }
+        if info.fps == 0 {
+            return Err(DataError::schema(
+                &info_path,
+                "fps",
+                "is 0 (timestamps are frame_index / fps; LeRobot refuses it too)",
+            ));
+        }
         let gcda = GcdaMeta::load(&root)?;
         if let Some(g) = &gcda {
             verify_checksums(&root, g, false)?;

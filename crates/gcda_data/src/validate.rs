@@ -10,6 +10,23 @@ use gcda_types::{ActionTypeLabel, SubtaskId};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+/// How far a timestamp may lie from `frame_index / fps` (LeRobot's `tolerance_s` default).
+const TIMESTAMP_TOLERANCE_S: f64 = 1e-4;
+
+/// Checks every file `meta/gcda.json` records (data files included) against its SHA-256: the
+/// first step of [`validate`], without decoding a frame. Returns whether there was anything to
+/// check (`false`: a dataset not written by gcda records no checksums).
+pub fn verify_checksums(root: impl AsRef<Path>) -> Result<bool> {
+    let ds = Dataset::open(root.as_ref())?;
+    match ds.gcda_meta() {
+        Some(g) if !g.checksums.is_empty() => {
+            crate::reader::verify_checksums(ds.root(), g, true)?;
+            Ok(true)
+        }
+        _ => Ok(false),
+    }
+}
+
 /// What [`validate`] checked, and what it found worth a warning.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ValidationReport {
@@ -23,7 +40,7 @@ pub struct ValidationReport {
     pub data_files: usize,
     /// Images decoded.
     pub images: u64,
-    /// Non-fatal findings (no stats, timestamps off the fps grid, ...).
+    /// Non-fatal findings (no checksums, no stats, ...).
     pub warnings: Vec<String>,
     /// What the dataset lacks for GC-DA training ([`gcda_compat`]); empty for a GC-DA dataset.
     pub gcda_issues: Vec<String>,
@@ -52,8 +69,9 @@ impl std::fmt::Display for ValidationReport {
 
 /// Checks everything: the structure ([`Dataset::open`]), then every frame of every data file
 /// (decodable, shapes, no NaN/inf, `index`/`episode_index`/`frame_index` consistent with the
-/// episodes table, timestamps increasing, `action_type` in {-1, 0, 1}, `subtask_index` in the
-/// subtasks table). The first hard problem is the error, naming its file and field.
+/// episodes table, timestamps increasing and equal to `frame_index / fps` within 1e-4 s as LeRobot
+/// requires, `action_type` in {-1, 0, 1}, `subtask_index` in the subtasks table). The first hard
+/// problem is the error, naming its file and field.
 pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
     let ds = Dataset::open(root.as_ref())?;
     let mut warnings = Vec::new();
@@ -88,7 +106,6 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
         },
     )?;
     let mut last_ts: Option<(u64, f64)> = None;
-    let mut off_grid = 0u64;
     let has_subtasks = !ds.subtasks().is_empty();
     for r in sampler {
         let r = r?;
@@ -109,8 +126,16 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
             ));
         }
         last_ts = Some((r.episode_index, r.timestamp));
-        if fps > 0.0 && (r.timestamp - r.frame_index as f64 / fps).abs() > 1e-4 {
-            off_grid += 1;
+        if (r.timestamp - r.frame_index as f64 / fps).abs() > TIMESTAMP_TOLERANCE_S {
+            return Err(DataError::value(
+                file(),
+                col::TIMESTAMP,
+                r.index,
+                format!(
+                    "{} s is not frame_index {} / fps {fps} (tolerance {TIMESTAMP_TOLERANCE_S} s): meta/info.json's fps contradicts the timestamps",
+                    r.timestamp, r.frame_index
+                ),
+            ));
         }
         if r.get(col::ACTION_TYPE).is_some() {
             let v = r.i64(col::ACTION_TYPE).unwrap_or(i64::MIN);
@@ -148,11 +173,6 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
                 ),
             ));
         }
-    }
-    if off_grid > 0 {
-        warnings.push(format!(
-            "{off_grid} frame(s) have timestamp != frame_index / fps (tolerance 1e-4 s)"
-        ));
     }
     match ds.stored_stats() {
         None => warnings.push(format!(

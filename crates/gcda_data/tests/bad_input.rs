@@ -155,6 +155,51 @@ fn checksums_catch_any_byte_change_in_values() {
     assert!(e.contains("checksum mismatch") && e.contains(data0()), "{e}");
 }
 
+/// Without meta/gcda.json (no checksums), fps 0 and an fps that contradicts the
+/// timestamps are errors naming info.json's `fps` and the data file's `timestamp`.
+#[test]
+fn fps_zero_or_contradicting_the_timestamps_is_an_error() {
+    let set_fps = |root: &Path, fps: u64| {
+        let path = root.join(col::INFO_PATH);
+        let mut info: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        info["fps"] = fps.into();
+        std::fs::write(&path, serde_json::to_vec_pretty(&info).unwrap()).unwrap();
+    };
+    let (_t, root) = copy(true);
+    validate(&root).unwrap();
+    set_fps(&root, 0);
+    let e = err_of(&root);
+    assert!(
+        e.contains("info.json") && e.contains("fps") && e.contains("is 0"),
+        "{e}"
+    );
+    set_fps(&root, 7);
+    let e = err_of(&root);
+    assert!(
+        e.contains(data0()) && e.contains("timestamp") && e.contains("fps 7"),
+        "{e}"
+    );
+    // The fixture written by LeRobot's conventions (no gcda.json) still validates at its fps.
+    validate(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/lerobot-v3-dual-ur5")).unwrap();
+}
+
+/// `verify_checksums` (what `gcda train` runs first) sees a flipped byte of a data
+/// file, and says when a dataset has no checksums to verify.
+#[test]
+fn verify_checksums_sees_a_changed_data_file() {
+    let (_t, root) = copy(false);
+    assert!(gcda_data::verify_checksums(&root).unwrap());
+    let p = root.join(data0());
+    let mut b = std::fs::read(&p).unwrap();
+    let k = b.len() / 2;
+    b[k] ^= 0x10;
+    std::fs::write(&p, b).unwrap();
+    let e = gcda_data::verify_checksums(&root).unwrap_err().to_string();
+    assert!(e.contains("checksum mismatch") && e.contains(data0()), "{e}");
+    let (_t, foreign) = copy(true);
+    assert!(!gcda_data::verify_checksums(&foreign).unwrap());
+}
+
 #[test]
 fn wrong_shapes_and_dtypes_are_named() {
     let edit_info = |f: &dyn Fn(&mut serde_json::Value)| {

@@ -3,7 +3,7 @@
 //!
 //! Writes are atomic (temporary file in the same directory, fsync, rename). Loading checks every
 //! tensor: a missing tensor, an unexpected one or a shape mismatch is an error naming the tensor and
-//! both shapes.
+//! both shapes, and a tensor holding a NaN or an infinity is an error naming it.
 
 use crate::{NnError, Result};
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
@@ -124,7 +124,46 @@ pub fn load_weights<M: Module>(mut module: M, weights: &Path) -> Result<M> {
             tensor: tensor.clone(),
         });
     }
+    if let Some(tensor) = first_non_finite(&module) {
+        return Err(NnError::NonFinite { path, tensor });
+    }
     Ok(module)
+}
+
+/// The path (checkpoint key) of the first float parameter of `module` that holds a NaN or an
+/// infinity.
+pub fn first_non_finite<M: Module>(module: &M) -> Option<String> {
+    struct Finite {
+        path: Vec<String>,
+        bad: Option<String>,
+    }
+    impl ModuleVisitor for Finite {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if self.bad.is_some() {
+                return;
+            }
+            let finite = param
+                .val()
+                .into_data()
+                .try_to_vec::<f32>()
+                .is_ok_and(|v| v.iter().all(|x| x.is_finite()));
+            if !finite {
+                self.bad = Some(self.path.join("."));
+            }
+        }
+    }
+    let mut v = Finite {
+        path: vec![],
+        bad: None,
+    };
+    module.visit(&mut v);
+    v.bad
 }
 
 /// Every float parameter of `module` by its path (the checkpoint key) with its shape.
@@ -187,6 +226,37 @@ mod tests {
     use super::*;
     use crate::init::{ParamRng, linear};
     use crate::mlp::MlpConfig;
+
+    #[test]
+    fn a_non_finite_weight_is_refused_naming_the_tensor() {
+        let device = crate::cpu_device();
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = MlpConfig {
+            d_in: 3,
+            d_hidden: 5,
+            d_out: 2,
+            n_layers: 2,
+        };
+        for bad in [f32::NAN, f32::INFINITY] {
+            let path = dir.path().join("mlp.safetensors");
+            let mut mlp = cfg.init(&mut ParamRng::new(1), &device);
+            let mut w = crate::check::to_vec("w", mlp.layers[1].weight.val()).unwrap();
+            w[3] = bad;
+            mlp.layers[1].weight = Param::from_tensor(Tensor::from_data(
+                burn::tensor::TensorData::new(w, [5, 2]),
+                &device,
+            ));
+            save(&mlp, &cfg, &path).unwrap();
+            let err = load_weights(cfg.init(&mut ParamRng::new(1), &device), &path).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                matches!(err, NnError::NonFinite { .. })
+                    && msg.contains("layers.1.weight")
+                    && msg.contains("mlp.safetensors"),
+                "{msg}"
+            );
+        }
+    }
 
     #[test]
     fn round_trip_and_clear_errors() {

@@ -11,7 +11,7 @@
 //! - [`KeypointEncoder`]: the gaze predictor's (and the Dual-resolution ablation's) five plain
 //!   convolutions with ReLU followed by a [`SpatialSoftmax`] (Kim et al. 2021, Finn et al.).
 
-use crate::check::check_shape;
+use crate::check::{MAX_KERNEL, MAX_LAYERS, MAX_STRIDE, MAX_WIDTH, check_shape, check_size};
 use crate::init::{ParamRng, conv_out, conv2d};
 use crate::spatial_softmax::SpatialSoftmax;
 use crate::{NnError, Result};
@@ -56,18 +56,21 @@ impl ResNetConfig {
         3 * self.channels()
     }
 
-    /// Rejects zero channels/strides.
+    /// Rejects zero sizes and sizes above the limits of [`crate::check`].
     pub fn validate(&self) -> Result<()> {
-        let bad = self.in_channels == 0
-            || self.stem_channels == 0
-            || self.stem_kernel == 0
-            || self.stem_stride == 0
-            || self.blocks.iter().any(|b| b.channels == 0 || b.stride == 0);
-        if bad {
+        check_size("resnet.in_channels", self.in_channels, MAX_WIDTH)?;
+        check_size("resnet.stem_channels", self.stem_channels, MAX_WIDTH)?;
+        check_size("resnet.stem_kernel", self.stem_kernel, MAX_KERNEL)?;
+        check_size("resnet.stem_stride", self.stem_stride, MAX_STRIDE)?;
+        if self.blocks.len() > MAX_LAYERS {
             return Err(NnError::Config {
-                field: "resnet".into(),
-                reason: format!("zero size in {self:?}"),
+                field: "resnet.blocks".into(),
+                reason: format!("{} blocks, at most {MAX_LAYERS}", self.blocks.len()),
             });
+        }
+        for (i, b) in self.blocks.iter().enumerate() {
+            check_size(&format!("resnet.blocks[{i}].channels"), b.channels, MAX_WIDTH)?;
+            check_size(&format!("resnet.blocks[{i}].stride"), b.stride, MAX_STRIDE)?;
         }
         Ok(())
     }
@@ -222,19 +225,27 @@ impl KeypointEncoderConfig {
         2 * self.convs.last().map_or(self.in_channels, |c| c.channels)
     }
 
-    /// Rejects an empty stack or zero sizes.
+    /// Rejects an empty or too deep stack, zero sizes and sizes above the limits of
+    /// [`crate::check`].
     pub fn validate(&self) -> Result<()> {
-        if self.convs.is_empty()
-            || self.in_channels == 0
-            || self
-                .convs
-                .iter()
-                .any(|c| c.channels == 0 || c.kernel == 0 || c.stride == 0)
-        {
-            return Err(NnError::Config {
-                field: "keypoint_encoder".into(),
-                reason: format!("bad sizes in {self:?}"),
-            });
+        check_size("keypoint_encoder.in_channels", self.in_channels, MAX_WIDTH)?;
+        check_size("keypoint_encoder.convs (count)", self.convs.len(), MAX_LAYERS)?;
+        for (i, c) in self.convs.iter().enumerate() {
+            check_size(
+                &format!("keypoint_encoder.convs[{i}].channels"),
+                c.channels,
+                MAX_WIDTH,
+            )?;
+            check_size(
+                &format!("keypoint_encoder.convs[{i}].kernel"),
+                c.kernel,
+                MAX_KERNEL,
+            )?;
+            check_size(
+                &format!("keypoint_encoder.convs[{i}].stride"),
+                c.stride,
+                MAX_STRIDE,
+            )?;
         }
         Ok(())
     }

@@ -82,6 +82,14 @@ pub enum NnError {
         /// Tensor key.
         tensor: String,
     },
+    /// A checkpoint tensor holds a NaN or an infinity.
+    #[error("checkpoint {path}: tensor `{tensor}` holds a NaN or an infinity")]
+    NonFinite {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Tensor key.
+        tensor: String,
+    },
     /// The safetensors store reported an error.
     #[error("checkpoint {path}: {message}")]
     Store {

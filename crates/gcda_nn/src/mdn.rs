@@ -12,9 +12,9 @@
 //! (the point of highest mixture density, which the robot uses as its gaze) is found on the host by
 //! the fixed-point iteration of Carreira-Perpiñán (2000) started from every component mean.
 
-use crate::check::{check_shape, to_vec};
+use crate::Result;
+use crate::check::{MAX_WIDTH, check_shape, check_size, to_vec};
 use crate::init::{ParamRng, linear};
-use crate::{NnError, Result};
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::tensor::activation::{log_softmax, relu};
@@ -24,6 +24,9 @@ use serde::{Deserialize, Serialize};
 /// `log_diag` is clamped to this range (precision scale `e^-5 .. e^8`) so the density cannot
 /// overflow; in normalised coordinates `[-1, 1]` that spans 150 image widths down to 1/3000 of one.
 pub const LOG_DIAG_RANGE: (f32, f32) = (-5.0, 8.0);
+
+/// Largest target dimension (each component holds a `d x d` precision factor; gaze is 4).
+const MAX_TARGET: usize = 64;
 
 /// Configuration of an [`Mdn`] head.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,14 +48,12 @@ impl MdnConfig {
         1 + d + d + d * (d - 1) / 2
     }
 
-    /// Rejects zero sizes.
+    /// Rejects zero sizes and sizes above the limits of [`crate::check`].
     pub fn validate(&self) -> Result<()> {
-        if self.d_in == 0 || self.d_hidden == 0 || self.n_components == 0 || self.d_target == 0 {
-            return Err(NnError::Config {
-                field: "mdn".into(),
-                reason: format!("zero size in {self:?}"),
-            });
-        }
+        check_size("mdn.d_in", self.d_in, MAX_WIDTH)?;
+        check_size("mdn.d_hidden", self.d_hidden, MAX_WIDTH)?;
+        check_size("mdn.n_components", self.n_components, MAX_WIDTH)?;
+        check_size("mdn.d_target", self.d_target, MAX_TARGET)?;
         Ok(())
     }
 

@@ -1,13 +1,17 @@
 //! The paper's MLP: fully connected layers with ReLU between them (paper: three FC layers, 200 nodes).
 
-use crate::check::check_shape;
+use crate::Result;
+use crate::check::{MAX_LAYERS, MAX_WIDTH, check_shape, check_size};
 use crate::init::{ParamRng, linear};
-use crate::{NnError, Result};
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
+
+/// Largest input or output width: a trajectory head's output is `max_len` states of 20 values
+/// and a fused input concatenates every token, so these exceed [`MAX_WIDTH`].
+const MAX_INPUT: usize = 1 << 20;
 
 /// Configuration of an [`Mlp`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,12 +39,10 @@ impl MlpConfig {
 
     /// Rejects zero widths or no layers.
     pub fn validate(&self) -> Result<()> {
-        if self.n_layers == 0 || self.d_in == 0 || self.d_out == 0 || self.d_hidden == 0 {
-            return Err(NnError::Config {
-                field: "mlp".into(),
-                reason: format!("zero size in {self:?}"),
-            });
-        }
+        check_size("mlp.d_in", self.d_in, MAX_INPUT)?;
+        check_size("mlp.d_hidden", self.d_hidden, MAX_WIDTH)?;
+        check_size("mlp.d_out", self.d_out, MAX_INPUT)?;
+        check_size("mlp.n_layers", self.n_layers, MAX_LAYERS)?;
         Ok(())
     }
 

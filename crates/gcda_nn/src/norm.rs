@@ -36,6 +36,33 @@ impl Normalizer {
         })
     }
 
+    /// Checks statistics read from a file: `dim` means and `dim` standard deviations, every one
+    /// finite, every std above zero (a zero std divides by zero, a negative one flips the sign of
+    /// every value it normalises). The error names `what` (the field) and the first bad entry.
+    pub fn validate(&self, what: &str, dim: usize) -> Result<()> {
+        let bad = |reason: String| NnError::Input {
+            what: what.to_string(),
+            reason,
+        };
+        if self.mean.len() != dim || self.std.len() != dim {
+            return Err(bad(format!(
+                "{} means and {} stds, expected {dim} of each",
+                self.mean.len(),
+                self.std.len()
+            )));
+        }
+        if let Some(i) = self.mean.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!("mean[{i}] is {}", self.mean[i])));
+        }
+        if let Some(i) = self.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(bad(format!(
+                "std[{i}] is {}, expected a finite value above 0",
+                self.std[i]
+            )));
+        }
+        Ok(())
+    }
+
     /// Mean 0, std 1 (no-op) for `n` features.
     pub fn identity(n: usize) -> Self {
         Self {
@@ -156,6 +183,24 @@ pub fn stereo_to_tensor(
 mod tests {
     use super::*;
     use crate::check::to_vec;
+
+    #[test]
+    fn validate_refuses_wrong_counts_and_bad_stds() {
+        let n = |mean: Vec<f32>, std: Vec<f32>| Normalizer { mean, std };
+        assert!(n(vec![0.0; 3], vec![1.0; 3]).validate("state", 3).is_ok());
+        let cases = [
+            (n(vec![0.0; 2], vec![1.0; 2]), "2 means"),
+            (n(vec![0.0; 3], vec![1.0; 4]), "4 stds"),
+            (n(vec![0.0; 3], vec![1.0, -1.0, 1.0]), "std[1] is -1"),
+            (n(vec![0.0; 3], vec![1.0, 1.0, 0.0]), "std[2] is 0"),
+            (n(vec![0.0; 3], vec![f32::NAN, 1.0, 1.0]), "std[0] is NaN"),
+            (n(vec![0.0, f32::INFINITY, 0.0], vec![1.0; 3]), "mean[1] is inf"),
+        ];
+        for (norm, want) in cases {
+            let err = norm.validate("state", 3).unwrap_err().to_string();
+            assert!(err.contains("state") && err.contains(want), "{want}: {err}");
+        }
+    }
 
     #[test]
     fn round_trip_and_floor() {

@@ -9,7 +9,7 @@
 //! Post-norm layers (PyTorch's `nn.TransformerEncoderLayer` default), ReLU feed-forward, no dropout
 //! (the paper is silent; no dropout keeps the forward deterministic and the batch-1 loop cheap).
 
-use crate::check::check_shape;
+use crate::check::{MAX_LAYERS, MAX_WIDTH, check_shape, check_size};
 use crate::init::{ParamRng, linear};
 use crate::{NnError, Result};
 use burn::module::{Module, Param};
@@ -34,12 +34,10 @@ pub struct TransformerConfig {
 impl TransformerConfig {
     /// Rejects zero sizes and a `d_model` not divisible by `n_heads`.
     pub fn validate(&self) -> Result<()> {
-        if self.d_model == 0 || self.n_heads == 0 || self.n_layers == 0 || self.d_ff == 0 {
-            return Err(NnError::Config {
-                field: "transformer".into(),
-                reason: format!("zero size in {self:?}"),
-            });
-        }
+        check_size("transformer.d_model", self.d_model, MAX_WIDTH)?;
+        check_size("transformer.n_heads", self.n_heads, MAX_WIDTH)?;
+        check_size("transformer.n_layers", self.n_layers, MAX_LAYERS)?;
+        check_size("transformer.d_ff", self.d_ff, MAX_WIDTH)?;
         if !self.d_model.is_multiple_of(self.n_heads) {
             return Err(NnError::Config {
                 field: "transformer.n_heads".into(),

@@ -42,6 +42,31 @@ pub struct Normalizers {
 }
 
 impl Normalizers {
+    /// Checks every field against the width of what it normalises (20-d state, goal, relative
+    /// goal and trajectory states, 14-d action, 6-d F/T, 4-d gaze), every value finite and every
+    /// std above zero; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::{ACTION_DIM, FT_DIM, GAZE_DIM, STATE_DIM};
+        let check = |what: &str, n: &Normalizer, dim: usize| n.validate(what, dim).map_err(|e| e.to_string());
+        check("state", &self.state, STATE_DIM)?;
+        if let Some(g) = &self.goal {
+            check("goal", g, STATE_DIM)?;
+        }
+        check("action", &self.action, ACTION_DIM)?;
+        check("relative_goal", &self.relative_goal, STATE_DIM)?;
+        check("force_torque", &self.force_torque, FT_DIM)?;
+        check("gaze", &self.gaze, GAZE_DIM)?;
+        if let Some(t) = &self.trajectory {
+            if t.steps_to_go.is_empty() {
+                return Err("trajectory.steps_to_go: no entries".into());
+            }
+            for (i, s) in t.steps_to_go.iter().enumerate() {
+                check(&format!("trajectory.steps_to_go[{i}]"), s, STATE_DIM)?;
+            }
+        }
+        Ok(())
+    }
+
     /// The statistics the goal `s_T` is normalised with.
     pub fn goal(&self) -> &Normalizer {
         self.goal.as_ref().unwrap_or(&self.state)

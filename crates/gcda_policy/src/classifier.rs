@@ -21,6 +21,9 @@ use gcda_nn::mlp::Mlp;
 use gcda_types::VisionPreset;
 use serde::{Deserialize, Serialize};
 
+/// Most classes a classifier config may ask for (the classifiers here have 2 or 3).
+const MAX_CLASSES: usize = 64;
+
 /// Configuration of a [`ConvClassifier`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConvClassifierConfig {
@@ -112,11 +115,12 @@ impl ConvClassifierConfig {
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
         crate::common::VisionConfig::Foveated(self.resnet.clone()).validate("ConvClassifierConfig")?;
-        if self.n_classes < 2 {
+        crate::common::check_image_wh("ConvClassifierConfig", "fovea_wh", self.fovea_wh)?;
+        if self.n_classes < 2 || self.n_classes > MAX_CLASSES {
             return Err(PolicyError::Config {
                 network: "ConvClassifierConfig",
                 field: "n_classes",
-                reason: format!("{} < 2", self.n_classes),
+                reason: format!("{} is outside 2..={MAX_CLASSES}", self.n_classes),
             });
         }
         self.mlp.config(1, 1).validate()?;
@@ -235,11 +239,15 @@ impl AnnotationClassifierConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
+        use gcda_nn::check::{MAX_LAYERS, MAX_WIDTH};
+        crate::common::check_image_wh("AnnotationClassifierConfig", "fovea_wh", self.fovea_wh)?;
         if self.channels.is_empty()
-            || self.channels.contains(&0)
+            || self.channels.len() > MAX_LAYERS
+            || self.channels.iter().any(|&c| c == 0 || c > MAX_WIDTH)
             || self.d_hidden == 0
+            || self.d_hidden > MAX_WIDTH
             || self.n_classes < 2
-            || self.fovea_wh.contains(&0)
+            || self.n_classes > MAX_CLASSES
         {
             return Err(PolicyError::Config {
                 network: "AnnotationClassifierConfig",

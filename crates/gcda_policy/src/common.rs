@@ -158,6 +158,34 @@ impl Vision {
     }
 }
 
+/// Largest image side a network config may name (the paper's raw camera image is 1280 wide).
+pub const MAX_IMAGE_SIDE: usize = 4096;
+
+/// Checks that both sides of image size `wh` (config field `field` of `network`) lie in
+/// `1..=MAX_IMAGE_SIDE`.
+pub fn check_image_wh(network: &'static str, field: &'static str, wh: [usize; 2]) -> Result<()> {
+    if wh.iter().any(|&s| s == 0 || s > MAX_IMAGE_SIDE) {
+        return Err(PolicyError::Config {
+            network,
+            field,
+            reason: format!("{}x{} is outside 1..={MAX_IMAGE_SIDE} per side", wh[0], wh[1]),
+        });
+    }
+    Ok(())
+}
+
+/// Checks `1 <= value <= max` for config field `field` of `network`.
+pub fn check_count(network: &'static str, field: &'static str, value: usize, max: usize) -> Result<()> {
+    if value == 0 || value > max {
+        return Err(PolicyError::Config {
+            network,
+            field,
+            reason: format!("{value} is outside 1..={max}"),
+        });
+    }
+    Ok(())
+}
+
 /// Checks a stereo image batch `[b, 6, h, w]` against the configured `[w, h]`; returns `b`.
 pub fn check_image(what: &str, image: &Tensor<4>, image_wh: [usize; 2]) -> Result<usize> {
     check_shape(

@@ -2,8 +2,12 @@
 //! types out, with the run's normalisation applied both ways.
 //!
 //! [`TrainedPolicy::load`] reads `policy.json`, `normalizers.json` and every network's best
-//! checkpoint (see [`crate::bundle`]); each failure names the file and what was expected.
-//! [`TrainedProvider`] serves several subtasks' runs to the task sequencer.
+//! checkpoint (see [`crate::bundle`]); each failure names the file and what was expected. Before
+//! anything is allocated it checks the statistics (one entry per state/action/... value, finite,
+//! std above zero) and every network config (sizes within the limits of `gcda_nn::check`); the
+//! weights must be finite. [`TrainedPolicy::load_for`] also refuses a run trained for other image
+//! sizes than the camera preset it is asked to run at. [`TrainedProvider`] serves several
+//! subtasks' runs to the task sequencer.
 
 use crate::bundle::{
     Architecture, ImageInput, NORMALIZERS_FILE, Normalizers, POLICY_FILE, PolicyManifest, Role, best_weights,
@@ -19,7 +23,7 @@ use gcda_nn::norm::{Normalizer, stereo_to_tensor};
 use gcda_runtime::{PolicyError, PolicyInput, PolicyOutput, PolicyProvider, SubtaskPolicy};
 use gcda_types::{
     Action, ActionType, ArmAction, ArmPose, ArmState, Bimanual, BimanualState, Gaze, HardToReachCase,
-    StereoImage, SubtaskId,
+    StereoImage, SubtaskId, VisionPreset,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -68,31 +72,37 @@ fn load_net(
         ));
     }
     let wrap = |e: gcda_nn::NnError| load_err(&weights, e.to_string());
-    let init = |e: crate::PolicyError| load_err(&weights, e.to_string());
+    // Config errors name the config file; `validate` runs before `init` allocates anything.
+    let config = gcda_nn::checkpoint::config_path(&weights);
+    let invalid = |e: crate::PolicyError| load_err(&config, e.to_string());
     Ok(match arch {
         Architecture::Gaze => {
             let cfg: GazePredictorConfig = load_config(&weights).map_err(wrap)?;
+            cfg.validate().map_err(invalid)?;
             Net::Gaze(Box::new(
-                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+                load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?,
             ))
         }
         Architecture::Global => {
             let cfg: GlobalActionConfig = load_config(&weights).map_err(wrap)?;
+            cfg.validate().map_err(invalid)?;
             Net::Global(
-                Box::new(load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?),
+                Box::new(load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?),
                 image,
             )
         }
         Architecture::Local => {
             let cfg: LocalActionConfig = load_config(&weights).map_err(wrap)?;
+            cfg.validate().map_err(invalid)?;
             Net::Local(Box::new(
-                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+                load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?,
             ))
         }
         Architecture::Classifier => {
             let cfg: ConvClassifierConfig = load_config(&weights).map_err(wrap)?;
+            cfg.validate().map_err(invalid)?;
             Net::Classifier(Box::new(
-                load_weights(cfg.init(device).map_err(init)?, &weights).map_err(wrap)?,
+                load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?,
             ))
         }
     })
@@ -178,7 +188,9 @@ impl TrainedPolicy {
     /// Loads the run directory `run` (one subtask's `gcda train` output) on `device`.
     pub fn load(run: &Path, device: &Device) -> Result<Self, LoadError> {
         let manifest: PolicyManifest = read_json(&run.join(POLICY_FILE))?;
-        let norms: Normalizers = read_json(&run.join(NORMALIZERS_FILE))?;
+        let norms_path = run.join(NORMALIZERS_FILE);
+        let norms: Normalizers = read_json(&norms_path)?;
+        norms.validate().map_err(|m| load_err(&norms_path, m))?;
         let mut p = Self {
             manifest: manifest.clone(),
             norms,
@@ -190,7 +202,19 @@ impl TrainedPolicy {
             nsc: None,
             case: None,
         };
-        for n in &manifest.networks {
+        for (i, n) in manifest.networks.iter().enumerate() {
+            // A checkpoint name is one folder under `models/`, never a path out of the run.
+            let plain =
+                !n.name.is_empty() && n.name != ".." && n.name != "." && !n.name.contains(['/', '\\']);
+            if !plain {
+                return Err(load_err(
+                    &run.join(POLICY_FILE),
+                    format!(
+                        "networks[{i}].name `{}` is not a folder name under models/",
+                        n.name
+                    ),
+                ));
+            }
             let net = load_net(run, &n.name, n.architecture, n.image, device)?;
             let mismatch = || {
                 load_err(
@@ -236,6 +260,66 @@ impl TrainedPolicy {
             return Err(missing("NSC"));
         }
         Ok(p)
+    }
+
+    /// [`Self::load`], refusing a run whose networks were built for other image sizes than the
+    /// camera preset `preset` gives them (raw image, global image, fovea): a run trained at `sim`
+    /// cannot run at `paper`. The error names the run directory, the preset it was trained at
+    /// (from its `manifest.json`) and the one asked for.
+    pub fn load_for(run: &Path, preset: &VisionPreset, device: &Device) -> Result<Self, LoadError> {
+        let p = Self::load(run, device)?;
+        if let Some(detail) = p.preset_mismatch(preset) {
+            return Err(load_err(
+                run,
+                format!(
+                    "trained at preset `{}` but asked to run at preset `{}`: {detail}; run it with the preset it was trained at or train at `{}`",
+                    trained_preset(run),
+                    preset.name,
+                    preset.name
+                ),
+            ));
+        }
+        Ok(p)
+    }
+
+    /// The first image size a network expects that `preset` does not give it, as text.
+    fn preset_mismatch(&self, preset: &VisionPreset) -> Option<String> {
+        let wh = |r: gcda_types::Resolution| [r.width as usize, r.height as usize];
+        let input = |image: ImageInput| match image {
+            ImageInput::Fovea => ("fovea", wh(preset.fovea)),
+            ImageInput::Global => ("global image", wh(preset.global)),
+        };
+        let mut checks = Vec::new();
+        if let Some(g) = &self.gaze {
+            checks.push(("gaze predictor", "raw image", g.raw_wh, wh(preset.raw)));
+            checks.push(("gaze predictor", "global image", g.image_wh, wh(preset.global)));
+        }
+        if let Some((g, image)) = &self.global {
+            let (what, want) = input(*image);
+            checks.push(("global-action network", what, g.image_wh, want));
+        }
+        for net in self.local.values() {
+            match net {
+                Net::Local(l) => checks.push(("local-action network", "fovea", l.fovea_wh, wh(preset.fovea))),
+                Net::Global(g, image) => {
+                    let (what, want) = input(*image);
+                    checks.push(("local-action network", what, g.image_wh, want));
+                }
+                _ => {}
+            }
+        }
+        for c in [&self.atc, &self.nsc, &self.case].into_iter().flatten() {
+            checks.push(("classifier", "fovea", c.fovea_wh, wh(preset.fovea)));
+        }
+        checks
+            .into_iter()
+            .find(|(_, _, trained, want)| trained != want)
+            .map(|(net, what, trained, want)| {
+                format!(
+                    "its {net} takes a {what} of {}x{}, preset `{}` gives {}x{}",
+                    trained[0], trained[1], preset.name, want[0], want[1]
+                )
+            })
     }
 
     /// Untrained networks of `subtask` for `method` at `preset` (freshly initialised, identity
@@ -396,6 +480,16 @@ impl TrainedPolicy {
     }
 }
 
+/// The network preset `gcda train` recorded in the run's `manifest.json` (`config.preset`), or
+/// `unknown` where the run has none.
+fn trained_preset(run: &Path) -> String {
+    std::fs::read(run.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["config"]["preset"].as_str().map(str::to_string))
+        .unwrap_or_else(|| "unknown".into())
+}
+
 fn fail(stage: &'static str) -> impl Fn(String) -> PolicyError {
     move |m| PolicyError::new(stage, m)
 }
@@ -529,9 +623,26 @@ impl TrainedProvider {
 
     /// Loads every run directory in `runs`; two runs of the same subtask are an error.
     pub fn load(runs: &[PathBuf], device: &Device) -> Result<Self, LoadError> {
+        Self::load_runs(runs, None, device)
+    }
+
+    /// [`Self::load`], refusing a run trained for other image sizes than `preset`'s (see
+    /// [`TrainedPolicy::load_for`]).
+    pub fn load_for(runs: &[PathBuf], preset: &VisionPreset, device: &Device) -> Result<Self, LoadError> {
+        Self::load_runs(runs, Some(preset), device)
+    }
+
+    fn load_runs(
+        runs: &[PathBuf],
+        preset: Option<&VisionPreset>,
+        device: &Device,
+    ) -> Result<Self, LoadError> {
         let mut policies = BTreeMap::new();
         for run in runs {
-            let p = TrainedPolicy::load(run, device)?;
+            let p = match preset {
+                Some(preset) => TrainedPolicy::load_for(run, preset, device)?,
+                None => TrainedPolicy::load(run, device)?,
+            };
             if policies.insert(p.subtask(), p).is_some() {
                 return Err(load_err(run, "a second run of the same subtask"));
             }
@@ -556,5 +667,201 @@ impl PolicyProvider for TrainedProvider {
                     format!("no trained models for subtask `{}`", subtask.name()),
                 )
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bundle::NetworkEntry;
+    use crate::method::{LocalNetConfig, Preset};
+    use crate::{Method, STATE_DIM};
+    use gcda_nn::checkpoint::{config_path, save};
+
+    fn put<M: burn::module::Module, C: serde::Serialize>(run: &Path, name: &str, module: M, config: &C) {
+        let weights = best_weights(run, name);
+        std::fs::create_dir_all(weights.parent().unwrap()).unwrap();
+        save(&module, config, &weights).unwrap();
+    }
+
+    /// Untrained sim-preset PickCoin networks (gaze, global, local, ATC) written as a run directory.
+    fn write_run(run: &Path) {
+        let device = gcda_nn::cpu_device();
+        let gaze = GazePredictorConfig::sim();
+        put(run, "gaze", gaze.init(&device).unwrap(), &gaze);
+        let global = Method::GcDa.global_config(Preset::Sim);
+        put(run, "global", global.init(&device).unwrap(), &global);
+        let LocalNetConfig::Reactive(local) = Method::GcDa.local_config(Preset::Sim, false) else {
+            panic!("GC-DA's local network is reactive");
+        };
+        put(run, "local", local.init(&device).unwrap(), &local);
+        let atc = ConvClassifierConfig::sim(2);
+        put(run, "atc", atc.init(&device).unwrap(), &atc);
+        let entry = |name: &str, role, architecture, image| NetworkEntry {
+            name: name.into(),
+            role,
+            architecture,
+            image,
+        };
+        let manifest = PolicyManifest {
+            task: "pick-coin".into(),
+            subtask: SubtaskId::PickCoin,
+            method: Method::GcDa,
+            networks: vec![
+                entry("gaze", Role::Gaze, Architecture::Gaze, ImageInput::Global),
+                entry("global", Role::Global, Architecture::Global, ImageInput::Fovea),
+                entry(
+                    "local",
+                    Role::Local(HardToReachCase::Normal),
+                    Architecture::Local,
+                    ImageInput::Fovea,
+                ),
+                entry("atc", Role::Atc, Architecture::Classifier, ImageInput::Fovea),
+            ],
+        };
+        let id = Normalizer::identity;
+        let norms = Normalizers {
+            state: id(STATE_DIM),
+            goal: None,
+            action: id(14),
+            relative_goal: id(STATE_DIM),
+            force_torque: id(6),
+            gaze: id(4),
+            trajectory: None,
+        };
+        std::fs::write(run.join(POLICY_FILE), serde_json::to_vec(&manifest).unwrap()).unwrap();
+        std::fs::write(run.join(NORMALIZERS_FILE), serde_json::to_vec(&norms).unwrap()).unwrap();
+        std::fs::write(run.join("manifest.json"), br#"{"config": {"preset": "sim"}}"#).unwrap();
+    }
+
+    fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(path, serde_json::to_vec(&v).unwrap()).unwrap();
+    }
+
+    fn load_error(run: &Path) -> String {
+        match TrainedPolicy::load_for(run, &VisionPreset::SIM, &gcda_nn::cpu_device()) {
+            Ok(_) => panic!("{} loaded", run.display()),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    /// A run trained at `sim` is refused at `paper`, naming the run and both presets.
+    #[test]
+    fn a_run_is_refused_at_another_preset_than_it_was_trained_at() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path().join("coin-run");
+        write_run(&run);
+        let device = gcda_nn::cpu_device();
+        TrainedPolicy::load_for(&run, &VisionPreset::SIM, &device).unwrap();
+        let err = TrainedProvider::load_for(std::slice::from_ref(&run), &VisionPreset::PAPER, &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("coin-run")
+                && err.contains("trained at preset `sim`")
+                && err.contains("preset `paper`")
+                && err.contains("1280x720"),
+            "{err}"
+        );
+    }
+
+    /// `normalizers.json` entries that do not fit the state/action widths, or whose std is
+    /// not a positive finite number, are refused naming the file and field.
+    #[test]
+    fn normalizers_that_do_not_fit_the_networks_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let base = tmp.path().join("base");
+        write_run(&base);
+        type Edit = fn(&mut serde_json::Value);
+        let cases: [(&str, Edit, &str); 5] = [
+            (
+                "state",
+                |v| drop(v["state"]["mean"].as_array_mut().unwrap().pop()),
+                "state",
+            ),
+            (
+                "action",
+                |v| {
+                    v["action"]["std"]
+                        .as_array_mut()
+                        .unwrap()
+                        .extend([1.0.into(), 1.0.into()])
+                },
+                "action",
+            ),
+            (
+                "negative",
+                |v| v["action"]["std"][3] = (-1.0).into(),
+                "std[3] is -1",
+            ),
+            ("zero", |v| v["gaze"]["std"][0] = 0.0.into(), "std[0] is 0"),
+            (
+                "goal",
+                |v| v["goal"] = serde_json::json!({"mean": vec![0.0; 19], "std": vec![1.0; 19]}),
+                "goal",
+            ),
+        ];
+        for (name, edit, want) in cases {
+            let run = tmp.path().join(name);
+            copy_dir(&base, &run);
+            edit_json(&run.join(NORMALIZERS_FILE), edit);
+            let err = load_error(&run);
+            assert!(
+                err.contains(NORMALIZERS_FILE) && err.contains(want),
+                "{name}: {err}"
+            );
+        }
+    }
+
+    /// A NaN weight is refused naming the file and tensor; a hidden width of 10^9 is
+    /// refused naming the config file and field before anything is allocated.
+    #[test]
+    fn non_finite_weights_and_oversized_configs_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path().join("nan");
+        write_run(&run);
+        let weights = best_weights(&run, "atc");
+        let mut bytes = std::fs::read(&weights).unwrap();
+        let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+        let (tensor, info) = header
+            .as_object()
+            .unwrap()
+            .iter()
+            .find(|(k, _)| *k != "__metadata__")
+            .unwrap();
+        let start = 8 + n + info["data_offsets"][0].as_u64().unwrap() as usize;
+        bytes[start..start + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        std::fs::write(&weights, bytes).unwrap();
+        let err = load_error(&run);
+        assert!(
+            err.contains("atc") && err.contains(tensor.as_str()) && err.contains("NaN"),
+            "{err}"
+        );
+
+        let run = tmp.path().join("wide");
+        write_run(&run);
+        edit_json(&config_path(&best_weights(&run, "global")), |v| {
+            v["mlp"]["d_hidden"] = 1_000_000_000u64.into();
+        });
+        let err = load_error(&run);
+        assert!(
+            err.contains("best.json") && err.contains("d_hidden") && err.contains("1000000000"),
+            "{err}"
+        );
+    }
+
+    fn copy_dir(src: &Path, dst: &Path) {
+        std::fs::create_dir_all(dst).unwrap();
+        for e in std::fs::read_dir(src).unwrap() {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_dir() {
+                copy_dir(&e.path(), &dst.join(e.file_name()));
+            } else {
+                std::fs::copy(e.path(), dst.join(e.file_name())).unwrap();
+            }
+        }
     }
 }

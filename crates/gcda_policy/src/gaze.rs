@@ -29,6 +29,10 @@ use gcda_nn::mdn::{Mdn, MdnConfig, MixtureParams};
 use gcda_types::{Gaze, VisionPreset};
 use serde::{Deserialize, Serialize};
 
+/// Most fixed-point iterations of the mode search a config may ask for (paper-silent; the
+/// presets use 10-20): each runs on every control tick.
+const MAX_MODE_ITERS: usize = 1000;
+
 /// Configuration of a [`GazePredictor`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GazePredictorConfig {
@@ -233,11 +237,14 @@ impl GazePredictorConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
-        if self.image_wh.contains(&0) || self.raw_wh.contains(&0) {
+        const NET: &str = "GazePredictorConfig";
+        crate::common::check_image_wh(NET, "image_wh", self.image_wh)?;
+        crate::common::check_image_wh(NET, "raw_wh", self.raw_wh)?;
+        if self.mode_iters > MAX_MODE_ITERS {
             return Err(PolicyError::Config {
-                network: "GazePredictorConfig",
-                field: "image_wh/raw_wh",
-                reason: "zero size".into(),
+                network: NET,
+                field: "mode_iters",
+                reason: format!("{} > {MAX_MODE_ITERS}", self.mode_iters),
             });
         }
         crate::common::VisionConfig::Global(self.encoder.clone()).validate("GazePredictorConfig")?;

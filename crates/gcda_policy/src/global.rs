@@ -52,6 +52,9 @@ pub enum GlobalOutputKind {
     Reactive,
 }
 
+/// Longest trajectory a config may ask for: 2,000 steps at 5 Hz (400 s), 20x the paper preset's.
+pub const MAX_TRAJECTORY_LEN: usize = 2000;
+
 /// Configuration of a [`GlobalActionNet`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GlobalActionConfig {
@@ -227,12 +230,14 @@ impl GlobalActionConfig {
                 reason,
             })
         };
-        if self.image_wh.contains(&0) || self.d_model == 0 {
-            return bad("image_wh/d_model", "zero size".into());
-        }
-        if self.max_len < 1 {
-            return bad("max_len", "must be at least 1".into());
-        }
+        crate::common::check_image_wh("GlobalActionConfig", "image_wh", self.image_wh)?;
+        crate::common::check_count(
+            "GlobalActionConfig",
+            "d_model",
+            self.d_model,
+            gcda_nn::check::MAX_WIDTH,
+        )?;
+        crate::common::check_count("GlobalActionConfig", "max_len", self.max_len, MAX_TRAJECTORY_LEN)?;
         if self.trajectory_transformer.d_model != self.d_model {
             return bad(
                 "trajectory_transformer.d_model",

@@ -123,13 +123,7 @@ impl LocalActionConfig {
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
         crate::common::VisionConfig::Foveated(self.resnet.clone()).validate("LocalActionConfig")?;
-        if self.fovea_wh.contains(&0) {
-            return Err(PolicyError::Config {
-                network: "LocalActionConfig",
-                field: "fovea_wh",
-                reason: "zero size".into(),
-            });
-        }
+        crate::common::check_image_wh("LocalActionConfig", "fovea_wh", self.fovea_wh)?;
         if self.n_tokens() > 0 {
             self.transformer.validate()?;
         }

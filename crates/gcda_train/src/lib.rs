@@ -34,6 +34,6 @@ pub use augment::{AugmentConfig, augment_stereo};
 pub use batch::{GoalStatistics, TrajectoryStatistics};
 pub use error::TrainError;
 pub use metrics::{MetricRow, MetricsLog};
-pub use run::{LrDecay, NetworkKind, Schedule, TrainOptions, TrainSummary, train};
+pub use run::{LrDecay, NetworkKind, Schedule, TrainOptions, TrainSummary, check_options, train};
 pub use rundir::{RunDir, RunManifest, dataset_fingerprint};
 pub use split::EpisodeSplit;

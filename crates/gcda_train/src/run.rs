@@ -413,11 +413,25 @@ fn check_wh(what: &str, config: [usize; 2], data: [usize; 2], adopt: bool) -> Re
     ))
 }
 
-/// Trains every network `opts` asks for and writes the run directory; returns the summary (also
-/// written as `summary.json` and `summary.md`).
-pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
+/// The networks of `subtask` that `--only` may name (Table I).
+fn has_network(subtask: SubtaskId, kind: NetworkKind) -> bool {
+    let spec = subtask.spec();
+    match kind {
+        NetworkKind::Gaze => true,
+        NetworkKind::Global => spec.has_global(),
+        NetworkKind::Local => spec.has_local(),
+        NetworkKind::Atc => spec.needs_atc,
+        NetworkKind::Nsc => spec.needs_nsc,
+        NetworkKind::Case => spec.has_hard_to_reach_cases,
+    }
+}
+
+/// Refuses options that cannot mean anything, before any data is read ([`train`] calls it
+/// first): a subtask of another task or without networks, `--only` naming a network the subtask
+/// does not have, `next_data` for a subtask without a next-step classifier or at a path that is
+/// not a directory, and an `out` that [`RunDir::check_new`] refuses (unless resuming).
+pub fn check_options(opts: &TrainOptions) -> Result<()> {
     let spec = opts.subtask.spec();
-    let arm = spec.effective_arm.unwrap_or(gcda_types::ArmSide::Right);
     if !opts.task.spec().subtasks.contains(&opts.subtask) {
         return Err(config_error(
             "subtask",
@@ -437,6 +451,50 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             ),
         ));
     }
+    if let Some(bad) = opts
+        .only
+        .iter()
+        .flatten()
+        .find(|k| !has_network(opts.subtask, **k))
+    {
+        return Err(config_error(
+            "only",
+            format!(
+                "`{}` has no {} network (Table I)",
+                opts.subtask.name(),
+                bad.name()
+            ),
+        ));
+    }
+    if let Some(next) = &opts.next_data {
+        if !spec.needs_nsc {
+            return Err(config_error(
+                "next_data",
+                format!(
+                    "`{}` has no next-step classifier, so it has no use for the next subtask's dataset",
+                    opts.subtask.name()
+                ),
+            ));
+        }
+        if !next.is_dir() {
+            return Err(config_error(
+                "next_data",
+                format!("{}: no such dataset directory", next.display()),
+            ));
+        }
+    }
+    if !opts.resume {
+        RunDir::check_new(&opts.out)?;
+    }
+    Ok(())
+}
+
+/// Trains every network `opts` asks for and writes the run directory; returns the summary (also
+/// written as `summary.json` and `summary.md`).
+pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
+    check_options(opts)?;
+    let spec = opts.subtask.spec();
+    let arm = spec.effective_arm.unwrap_or(gcda_types::ArmSide::Right);
     let multi = MultiProgress::new();
     if !opts.progress {
         multi.set_draw_target(indicatif::ProgressDrawTarget::hidden());

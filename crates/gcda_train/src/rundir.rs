@@ -43,19 +43,47 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Creates `root` for a new run. Refuses a directory that already holds a run (use
-    /// [`RunDir::resume`]), so a finished run is never overwritten by accident.
+    /// Checks that a new run may be created at `root`: it does not exist or is an empty
+    /// directory. Refuses a directory that already holds a run (use [`RunDir::resume`]), so a
+    /// finished run is never overwritten by accident, a dataset directory, and any other
+    /// non-empty folder, whose files a run would mix with its own.
+    pub fn check_new(root: &Path) -> Result<()> {
+        let refuse = |field: &str, message: &str| {
+            Err(TrainError::Invalid {
+                path: root.to_path_buf(),
+                field: field.into(),
+                message: message.into(),
+            })
+        };
+        if root.join("manifest.json").exists() {
+            return refuse(
+                "manifest.json",
+                "a run already exists here; pass --resume to continue it or choose another --out",
+            );
+        }
+        if root.join("meta").join("info.json").exists() {
+            return refuse(
+                "meta/info.json",
+                "this is a dataset directory, not a run directory; choose another --out",
+            );
+        }
+        if root.exists() {
+            let mut entries = std::fs::read_dir(root).map_err(io(root))?;
+            if entries.next().is_some() {
+                return refuse(
+                    "--out",
+                    "the folder is not empty and holds no run; choose a new or empty folder",
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Creates `root` for a new run after [`RunDir::check_new`].
     pub fn create(root: impl AsRef<Path>, manifest: &RunManifest) -> Result<Self> {
         let root = root.as_ref().to_path_buf();
+        Self::check_new(&root)?;
         let path = root.join("manifest.json");
-        if path.exists() {
-            return Err(TrainError::Invalid {
-                path,
-                field: "manifest.json".into(),
-                message: "a run already exists here; pass --resume to continue it or choose another --out"
-                    .into(),
-            });
-        }
         std::fs::create_dir_all(root.join("curves")).map_err(io(&root))?;
         let run = Self { root };
         let json = serde_json::to_vec_pretty(manifest).map_err(|e| TrainError::Invalid {
@@ -198,6 +226,17 @@ mod tests {
             .to_string();
         assert!(err.contains("--resume"), "{err}");
         RunDir::resume(dir.path(), &manifest("a")).unwrap();
+        // A dataset directory and a folder of other files are refused; a new folder is not.
+        let data = dir.path().join("data");
+        write_atomic(&data.join("meta/info.json"), b"{}").unwrap();
+        let err = RunDir::create(&data, &manifest("a")).unwrap_err().to_string();
+        assert!(err.contains("dataset directory"), "{err}");
+        let other = dir.path().join("other");
+        write_atomic(&other.join("notes.txt"), b"mine").unwrap();
+        let err = RunDir::create(&other, &manifest("a")).unwrap_err().to_string();
+        assert!(err.contains("not empty") && err.contains("other"), "{err}");
+        assert_eq!(std::fs::read(other.join("notes.txt")).unwrap(), b"mine");
+        RunDir::create(dir.path().join("new"), &manifest("a")).unwrap();
         let err = RunDir::resume(dir.path(), &manifest("b"))
             .unwrap_err()
             .to_string();

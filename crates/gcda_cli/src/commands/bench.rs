@@ -29,7 +29,7 @@ pub enum BenchCommand {
         #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
         preset: NetPresetArg,
         /// Measured steps per network (median reported).
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, value_parser = super::parse_count)]
         steps: usize,
         /// Python with torch installed (the twin is skipped, with a message, if it cannot run).
         #[arg(long, default_value = "python3")]
@@ -46,7 +46,7 @@ pub enum BenchCommand {
     /// on loopback, at the `sim` and `paper` presets; median and p99.
     Control {
         /// Measured steps per preset and path.
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = super::parse_count)]
         steps: usize,
         /// Also write the table to this markdown file.
         #[arg(long)]
@@ -59,7 +59,7 @@ pub enum BenchCommand {
     /// train` does) and, with `--compare-pixels`, once in range-normalised pixels.
     GazeSynthetic {
         /// Optimizer steps per run.
-        #[arg(long, default_value_t = 2000)]
+        #[arg(long, default_value_t = 2000, value_parser = super::parse_count)]
         steps: usize,
         /// Distractor blobs (red and blue) per image.
         #[arg(long, default_value_t = 0)]
@@ -68,7 +68,7 @@ pub enum BenchCommand {
         #[arg(long)]
         compare_pixels: bool,
         /// Learning rate, constant (the `sim` schedule's gaze rate; the paper's is 1e-4).
-        #[arg(long, default_value_t = 1e-3)]
+        #[arg(long, default_value_t = 1e-3, value_parser = super::parse_positive)]
         lr: f64,
         /// Network size: `sim` (128x72 global image), or `tiny` (32x18, the test's size).
         #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]

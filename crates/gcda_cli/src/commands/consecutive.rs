@@ -19,8 +19,8 @@ use std::process::ExitCode;
 /// Arguments of `gcda sim consecutive`.
 #[derive(Debug, Args)]
 pub struct ConsecutiveArgs {
-    /// Number of bananas (trials).
-    #[arg(long, default_value_t = 20)]
+    /// Number of bananas (trials; at least 1).
+    #[arg(long, default_value_t = 20, value_parser = super::parse_count)]
     pub episodes: usize,
     /// Seed of the first trial (trial i uses a seed derived from it).
     #[arg(long, default_value_t = 0)]

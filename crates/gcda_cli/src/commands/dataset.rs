@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -51,23 +52,26 @@ pub enum DatasetCommand {
         /// Image column to show.
         #[arg(long, default_value = gcda_data::columns::IMAGE_LEFT)]
         column: String,
-        /// At most this many frames (subsampled evenly).
-        #[arg(long, default_value_t = 30)]
+        /// At most this many frames (subsampled evenly; at least 1).
+        #[arg(long, default_value_t = 30, value_parser = super::parse_count)]
         max_frames: usize,
     },
 }
 
 /// Runs `gcda dataset ...`.
 pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
+    // Written, not printed: a closed pipe (`| head`) is an error `main` ends quietly on.
+    let mut stdout = std::io::stdout().lock();
     match &args.command {
         DatasetCommand::Info { path, json } => {
             let s = gcda_data::info(path)?;
             if *json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
+                writeln!(stdout, "{}", serde_json::to_string_pretty(&s)?)?;
                 return Ok(ExitCode::SUCCESS);
             }
-            println!("{}", s.root.display());
-            println!(
+            writeln!(stdout, "{}", s.root.display())?;
+            writeln!(
+                stdout,
                 "  LeRobot {} | robot {} | {} fps | {} episodes | {} frames | {} data files | {:.1} MB",
                 s.codebase_version,
                 s.robot_type.as_deref().unwrap_or("-"),
@@ -76,20 +80,21 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
                 s.total_frames,
                 s.data_files,
                 s.size_bytes as f64 / 1e6
-            );
+            )?;
             if let Some(p) = &s.preset {
-                println!("  gcda preset {p}, images {:?}", s.image_kind);
+                writeln!(stdout, "  gcda preset {p}, images {:?}", s.image_kind)?;
             }
-            println!("  tasks: {}", s.tasks.join(" | "));
+            writeln!(stdout, "  tasks: {}", s.tasks.join(" | "))?;
             if !s.subtasks.is_empty() {
-                println!("  subtasks: {}", s.subtasks.join(", "));
+                writeln!(stdout, "  subtasks: {}", s.subtasks.join(", "))?;
             }
-            println!("  features:");
+            writeln!(stdout, "  features:")?;
             for f in &s.features {
-                println!("    {:<34} {:<8} {:?}", f.name, f.dtype, f.shape);
+                writeln!(stdout, "    {:<34} {:<8} {:?}", f.name, f.dtype, f.shape)?;
             }
             for e in s.episodes.iter().take(20) {
-                println!(
+                writeln!(
+                    stdout,
                     "  episode {:>4}: {:>4} frames  {}  goal {:?}  labels {}  case {}",
                     e.index,
                     e.length,
@@ -97,20 +102,20 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
                     e.goal_frame,
                     e.annotation.as_deref().unwrap_or("-"),
                     e.case.as_deref().unwrap_or("-"),
-                );
+                )?;
             }
             if s.episodes.len() > 20 {
-                println!("  ... {} more episodes", s.episodes.len() - 20);
+                writeln!(stdout, "  ... {} more episodes", s.episodes.len() - 20)?;
             }
             for issue in &s.gcda_issues {
-                println!("  gcda: {issue}");
+                writeln!(stdout, "  gcda: {issue}")?;
             }
             Ok(ExitCode::SUCCESS)
         }
         DatasetCommand::Validate { path } => {
             let report = gcda_data::validate(path)
                 .with_context(|| format!("{} is not a valid dataset", path.display()))?;
-            print!("{report}");
+            write!(stdout, "{report}")?;
             Ok(ExitCode::SUCCESS)
         }
         DatasetCommand::Stats { path, recompute } => {
@@ -119,10 +124,11 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
             } else {
                 gcda_data::stats(path)?
             };
-            println!(
+            writeln!(
+                stdout,
                 "{}",
                 serde_json::to_string_pretty(&gcda_data::stats::stats_to_json(&stats))?
-            );
+            )?;
             Ok(ExitCode::SUCCESS)
         }
         DatasetCommand::View {
@@ -141,7 +147,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
             std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
             let file = out.join(format!("episode_{episode:06}.png"));
             gcda_data::write_png(&file, &sheet)?;
-            println!("{}", file.display());
+            writeln!(stdout, "{}", file.display())?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -18,6 +18,26 @@ pub mod train;
 use crate::cli::Command;
 use std::process::ExitCode;
 
+/// Value parser of a count that means nothing at 0 (`--episodes`, `--epochs`, `--trials`,
+/// `--max-steps`, ...): a whole number, at least 1.
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("not a whole number: {e}")),
+    }
+}
+
+/// Value parser of a factor or rate that means nothing at 0 or below (`--lr-scale`, `--lr`): a
+/// finite number above 0.
+pub fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number above 0")),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// Runs one parsed subcommand.
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {

@@ -112,15 +112,15 @@ pub struct QuickstartArgs {
     pub full: bool,
     /// Demonstrations to collect [default: 350 for grasp-banana, 80 for pick-coin; 400 with
     /// --full].
-    #[arg(long, value_parser = parse_positive)]
+    #[arg(long, value_parser = super::parse_count)]
     pub episodes: Option<usize>,
     /// Closed-loop trials on scenes unseen in training [default: 20; 50 with --full].
-    #[arg(long, value_parser = parse_positive)]
+    #[arg(long, value_parser = super::parse_count)]
     pub trials: Option<usize>,
     /// Epochs of the action networks [default: 6 for grasp-banana, whose gaze predictor gets
     /// half; 4 for pick-coin, whose local network and gaze predictor get them, the ATC 1/6 and
     /// the global network 5/12, at least 1 each; with --full, `gcda train`'s schedule].
-    #[arg(long, value_parser = parse_positive)]
+    #[arg(long, value_parser = super::parse_count)]
     pub epochs: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 0)]
@@ -133,15 +133,6 @@ const FULL_EPISODES: usize = 400;
 const FULL_TRIALS: usize = 50;
 /// Closed-loop trials of the default quickstart.
 const TRIALS: usize = 20;
-
-/// A count of at least 1: zero demonstrations, epochs or trials cannot mean anything.
-fn parse_positive(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(0) => Err("must be at least 1".into()),
-        Ok(n) => Ok(n),
-        Err(e) => Err(format!("not a whole number: {e}")),
-    }
-}
 
 impl QuickstartArgs {
     /// Demonstrations to collect.

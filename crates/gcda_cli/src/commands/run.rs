@@ -39,8 +39,8 @@ pub struct RunArgs {
     /// Seed of the first trial's scene (trial i uses a seed derived from it).
     #[arg(long, default_value_t = 1000)]
     pub seed: u64,
-    /// Number of trials.
-    #[arg(long, default_value_t = 1)]
+    /// Number of trials (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = super::parse_count)]
     pub trials: usize,
     /// Camera preset of the simulator.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
@@ -64,8 +64,8 @@ pub struct RunArgs {
     /// the `rerun` feature (`cargo build --release -p gcda_cli --features rerun`).
     #[arg(long)]
     pub rrd: Option<PathBuf>,
-    /// Give up on a subtask after this many ticks (5 Hz).
-    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps)]
+    /// Give up on a subtask after this many ticks (5 Hz; at least 1).
+    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::parse_count)]
     pub max_steps: usize,
     /// Diagnostic: replace the gaze predictor by the simulator's eye tracker fixating the task's
     /// target (where the subtask's operator looks: the coin, the grasp point, the neck, the
@@ -501,7 +501,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         super::rrd::check_available(path)?;
     }
     let device = gcda_nn::cpu_device();
-    let mut provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
+    let mut provider = TrainedProvider::load_for(&args.models, &args.preset.preset(), &device)
+        .context("loading the trained models")?;
     let trials = closed_loop_trials(
         args.task,
         &mut provider,

@@ -4,7 +4,7 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use gcda_policy::deploy::TrainedProvider;
-use gcda_runtime::{ControllerConfig, PolicyError, PolicyProvider};
+use gcda_runtime::{ControllerConfig, IdleArm, PolicyError, PolicyProvider};
 use gcda_server::{DEFAULT_MAX_STREAMS, ServerConfig, serve};
 use gcda_types::TaskId;
 use std::net::SocketAddr;
@@ -37,6 +37,11 @@ pub struct ServeArgs {
     /// Camera preset of the robot's images.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
+    /// What the arm that the subtask's Table I row does not name as effective does: `follow`
+    /// executes the networks' output for both arms (the paper), `hold` keeps it where the subtask
+    /// found it (`gcda_runtime::IdleArm`).
+    #[arg(long, default_value_t = IdleArm::default())]
+    pub idle_arm: IdleArm,
 }
 
 fn parse_max_streams(s: &str) -> Result<usize, String> {
@@ -52,7 +57,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let mut config = ServerConfig::new(
         args.task.name(),
         Vec::new(),
-        ControllerConfig::for_preset(args.preset.preset()),
+        ControllerConfig {
+            idle_arm: args.idle_arm,
+            ..ControllerConfig::for_preset(args.preset.preset())
+        },
     );
     config.token = args.token.clone();
     config.max_streams = args.max_streams;
@@ -61,7 +69,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     config.check(args.listen)?;
     let device = gcda_nn::cpu_device();
     // Load once up front so a bad run directory fails here, not on the first stream.
-    let provider = TrainedProvider::load(&args.models, &device).context("loading the trained models")?;
+    // A run trained for other image sizes than --preset's is refused here, not on the first tick.
+    let vision = args.preset.preset();
+    let provider =
+        TrainedProvider::load_for(&args.models, &vision, &device).context("loading the trained models")?;
     let have = provider.subtasks();
     let subtasks: Vec<_> = args
         .task
@@ -77,7 +88,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     config.subtasks = subtasks.clone();
     let models = args.models.clone();
     let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
-        TrainedProvider::load(&models, &gcda_nn::cpu_device())
+        TrainedProvider::load_for(&models, &vision, &gcda_nn::cpu_device())
             .map(|p| Box::new(p) as Box<dyn PolicyProvider + Send>)
             .map_err(|e| PolicyError::new("provider", e.to_string()))
     };

@@ -124,16 +124,18 @@ pub enum SimCommand {
         /// Subtask (kebab-case, e.g. `grasp-neck`).
         #[arg(long)]
         subtask: SubtaskId,
-        /// Total number of episodes the dataset should hold.
-        #[arg(long)]
+        /// Total number of episodes the dataset should hold (at least 1).
+        #[arg(long, value_parser = super::parse_count)]
         episodes: usize,
-        /// Seed of the collection (episode i uses a seed derived from it).
+        /// Seed of the collection (episode i uses a seed derived from it). Appending to a dataset
+        /// needs the seed it was collected with.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Camera preset.
         #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
         preset: PresetArg,
-        /// Output dataset directory.
+        /// Output dataset directory. An existing dataset is appended to; it must hold episodes of
+        /// the same task and subtask, collected with the same --seed.
         #[arg(long)]
         out: PathBuf,
         /// ReachRight: record this hard-to-reach case. To mix cases in one dataset, collect the
@@ -351,6 +353,9 @@ pub fn collect(
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
+    if done > 0 {
+        check_append(out, task, subtask, seed)?;
+    }
     if done >= episodes {
         return Ok(CollectSummary {
             total: done,
@@ -385,6 +390,40 @@ pub fn collect(
         scores: report.scores,
         refused_ticks: report.refused_ticks,
     })
+}
+
+/// Refuses to append to `out` unless every episode in it is a demonstration of `subtask` of
+/// `task` that this collector made from `seed` (episode `i` from
+/// [`gcda_sim::collect::episode_seed`]`(seed, i)`), so a dataset never mixes tasks and a resumed
+/// collection continues the same sequence of scenes.
+fn check_append(out: &Path, task: TaskId, subtask: SubtaskId, seed: u64) -> anyhow::Result<()> {
+    let ds = gcda_data::Dataset::open(out).with_context(|| format!("reading {}", out.display()))?;
+    let task_text = task.spec().description;
+    for e in 0..ds.num_episodes() {
+        let meta = ds
+            .episode_meta(e)
+            .with_context(|| format!("reading episode {e} of {}", out.display()))?;
+        let refuse = |what: String| {
+            anyhow::anyhow!(
+                "{}: cannot append: episode {e} {what}; collect into another --out",
+                out.display()
+            )
+        };
+        if meta.subtask != subtask || meta.task != task_text {
+            return Err(refuse(format!(
+                "is subtask `{}` of task \"{}\", not `{subtask}` of `{task}`",
+                meta.subtask, meta.task
+            )));
+        }
+        let want = gcda_sim::collect::episode_seed(seed, e);
+        if meta.seed != Some(want) {
+            return Err(refuse(format!(
+                "was not collected with --seed {seed} (its scene seed is {}, --seed {seed} gives {want})",
+                meta.seed.map_or_else(|| "absent".to_string(), |s| s.to_string())
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Renders the start scene of a subtask; returns the files written.

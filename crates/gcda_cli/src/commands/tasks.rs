@@ -2,6 +2,7 @@
 
 use clap::Args;
 use gcda_types::{NetworkType, TaskId};
+use std::io::Write;
 use std::process::ExitCode;
 
 /// Arguments of `gcda tasks`.
@@ -17,6 +18,9 @@ pub struct TasksArgs {
 
 /// Prints the table.
 pub fn run(args: &TasksArgs) -> anyhow::Result<ExitCode> {
+    // Written, not printed: a closed pipe (`gcda tasks | head -1`) is an error `main` ends
+    // quietly on.
+    let mut out = std::io::stdout().lock();
     let tasks: Vec<TaskId> = match args.task {
         Some(t) => vec![t],
         None => TaskId::ALL.to_vec(),
@@ -33,16 +37,17 @@ pub fn run(args: &TasksArgs) -> anyhow::Result<ExitCode> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&specs)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&specs)?)?;
         return Ok(ExitCode::SUCCESS);
     }
     for t in tasks {
         let spec = t.spec();
-        println!("{} — {}", t.name(), spec.description);
-        println!(
+        writeln!(out, "{} — {}", t.name(), spec.description)?;
+        writeln!(
+            out,
             "  {:>2}  {:<14} {:<8} {:<4} {:<4} {:<22} {:<20}",
             "#", "subtask", "type", "ATC", "NSC", "boundary", "ends by"
-        );
+        )?;
         for s in spec.subtasks {
             let sp = s.spec();
             let kind = match sp.network_type {
@@ -52,7 +57,8 @@ pub fn run(args: &TasksArgs) -> anyhow::Result<ExitCode> {
                 NetworkType::HandCrafted => "hand",
             };
             let mark = |b: bool| if b { "yes" } else { "-" };
-            println!(
+            writeln!(
+                out,
                 "  {:>2}  {:<14} {:<8} {:<4} {:<4} {:<22} {:<20}",
                 sp.table_index,
                 s.name(),
@@ -61,7 +67,7 @@ pub fn run(args: &TasksArgs) -> anyhow::Result<ExitCode> {
                 mark(sp.needs_nsc),
                 format!("{:?}", sp.boundary),
                 format!("{:?}", sp.end),
-            );
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -28,8 +28,8 @@ pub struct ToleranceArgs {
     /// Subtasks to measure (repeat the flag; default: every learned subtask of the task).
     #[arg(long)]
     pub subtask: Vec<SubtaskId>,
-    /// Scenes (demonstrations) per subtask; every offset is replayed on each.
-    #[arg(long, default_value_t = 20)]
+    /// Scenes (demonstrations) per subtask, at least 1; every offset is replayed on each.
+    #[arg(long, default_value_t = 20, value_parser = super::parse_count)]
     pub scenes: usize,
     /// Seed of the scenes (scene i uses a seed derived from it, as `gcda sim collect` does).
     #[arg(long, default_value_t = 7000)]

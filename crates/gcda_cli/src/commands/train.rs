@@ -6,7 +6,7 @@ use gcda_policy::Method;
 use gcda_policy::method::Preset;
 use gcda_train::{NetworkKind, Schedule, TrainOptions};
 use gcda_types::{SubtaskId, TaskId};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// A network-size preset name.
@@ -49,7 +49,8 @@ pub struct TrainArgs {
     /// `reactive`, `reactive-nogc`, `traj`, `dual-resolution`).
     #[arg(long, default_value = "gc-da")]
     pub method: Method,
-    /// Run directory (refused if it already holds a run, unless --resume).
+    /// Run directory: a new or empty folder (one that already holds a run needs --resume; a
+    /// dataset directory or a folder of other files is refused).
     #[arg(long)]
     pub out: PathBuf,
     /// Train only these networks (comma-separated: gaze,global,local,atc,nsc,case).
@@ -58,18 +59,19 @@ pub struct TrainArgs {
     /// Continue an interrupted run in --out (same dataset, config and seed).
     #[arg(long)]
     pub resume: bool,
-    /// The next subtask's dataset, for the next-step classifier (ReachRight/ReachLeft).
+    /// The next subtask's dataset, for the next-step classifier (ReachRight/ReachLeft; refused
+    /// for a subtask without one).
     #[arg(long)]
     pub next_data: Option<PathBuf>,
     /// Run seed (split, batch order, augmentation).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Epochs of every network, overriding the preset's schedule.
-    #[arg(long)]
+    /// Epochs of every network (at least 1), overriding the preset's schedule.
+    #[arg(long, value_parser = super::parse_count)]
     pub epochs: Option<usize>,
-    /// Multiplies the preset's learning rates (paper: 1e-5 action networks and classifiers, 1e-4
-    /// gaze; sim: 1e-3 for all).
-    #[arg(long, default_value_t = 1.0)]
+    /// Multiplies the preset's learning rates (above 0; paper: 1e-5 action networks and
+    /// classifiers, 1e-4 gaze; sim: 1e-3 for all).
+    #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive)]
     pub lr_scale: f64,
     /// Statistics the global network's goal target is normalised with: `goal-frames` (the
     /// goals' own spread, so a few millimetres of grasp height weigh in the loss) or `all-frames`
@@ -87,9 +89,33 @@ pub struct TrainArgs {
     /// at run time. 0 disables it.
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px)]
     pub crop_shift_px: f32,
+    /// Train without verifying the datasets first. By default every file that `meta/gcda.json`
+    /// records is checked against its SHA-256 (--data and --next-data) and a dataset that does not
+    /// match is refused: one read of the bytes, the cheapest check that sees a changed value,
+    /// where `gcda dataset validate` also decodes every frame. A dataset not written by gcda
+    /// records no checksums; it trains with a warning.
+    #[arg(long)]
+    pub skip_validation: bool,
     /// Stop after this many epochs in this invocation (to test --resume).
     #[arg(long, hide = true)]
     pub stop_after: Option<usize>,
+}
+
+/// Verifies the checksums of the dataset of option `flag` at `path` (see `--skip-validation`).
+fn verify(flag: &str, path: &Path) -> anyhow::Result<()> {
+    let verified = gcda_data::verify_checksums(path).with_context(|| {
+        format!(
+            "{flag} {} does not validate (see `gcda dataset validate`); pass --skip-validation to train on it anyway",
+            path.display()
+        )
+    })?;
+    if !verified {
+        tracing::warn!(
+            "{flag} {}: no checksums (not written by gcda): a changed value cannot be detected",
+            path.display()
+        );
+    }
+    Ok(())
 }
 
 /// Runs `gcda train`.
@@ -123,6 +149,14 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
     };
+    // Options first (cheap), then the datasets' checksums, then the decode.
+    gcda_train::check_options(&opts)?;
+    if !args.skip_validation {
+        verify("--data", &args.data)?;
+        if let Some(next) = &args.next_data {
+            verify("--next-data", next)?;
+        }
+    }
     let started = std::time::Instant::now();
     let summary =
         gcda_train::train(&opts).with_context(|| format!("training into {}", args.out.display()))?;

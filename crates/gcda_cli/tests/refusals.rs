@@ -1,0 +1,230 @@
+//! Nothing silent: the real `gcda` binary refuses input that cannot mean anything,
+//! with a message and a non-zero exit, before it does any work.
+
+// Helpers outside #[test] functions unwrap too: this file is test code throughout.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+fn gcda(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gcda"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn refused(o: &Output, needles: &[&str]) {
+    let t = text(o);
+    assert!(!o.status.success(), "exit 0: {t}");
+    for n in needles {
+        assert!(t.contains(n), "`{n}` missing: {t}");
+    }
+    assert!(!t.contains("panicked"), "{t}");
+}
+
+fn check(dir: &Path, args: &[&str], needles: &[&str]) {
+    refused(&gcda(args, dir), needles);
+}
+
+#[test]
+fn options_that_cannot_mean_anything_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let collect = [
+        "sim",
+        "collect",
+        "--task",
+        "pick-coin",
+        "--subtask",
+        "pick-coin",
+        "--out",
+        "data",
+    ];
+    let train = [
+        "train",
+        "--data",
+        "data",
+        "--task",
+        "pick-coin",
+        "--subtask",
+        "pick-coin",
+        "--out",
+        "run",
+    ];
+    let run = ["run", "--task", "pick-coin", "--models", "run", "--sim"];
+    let check = |args: Vec<&str>, needles: &[&str]| check(dir.path(), &args, needles);
+    check(
+        [&collect[..], &["--episodes", "0"]].concat(),
+        &["--episodes", "at least 1"],
+    );
+    check(
+        [&train[..], &["--epochs", "0"]].concat(),
+        &["--epochs", "at least 1"],
+    );
+    check(
+        [&train[..], &["--lr-scale", "0"]].concat(),
+        &["--lr-scale", "above 0"],
+    );
+    check(
+        [&train[..], &["--lr-scale=-1"]].concat(),
+        &["--lr-scale", "above 0"],
+    );
+    check(
+        [&train[..], &["--lr-scale", "inf"]].concat(),
+        &["--lr-scale", "above 0"],
+    );
+    check(
+        [&run[..], &["--trials", "0"]].concat(),
+        &["--trials", "at least 1"],
+    );
+    check(
+        [&run[..], &["--max-steps", "0"]].concat(),
+        &["--max-steps", "at least 1"],
+    );
+    check(
+        vec!["bench", "tolerance", "--subtask", "grasp-banana", "--scenes", "0"],
+        &["--scenes", "at least 1"],
+    );
+    check(
+        vec!["sim", "consecutive", "--episodes", "0"],
+        &["--episodes", "at least 1"],
+    );
+    // Options the subtask has no use for.
+    check(
+        [&train[..], &["--next-data", "next"]].concat(),
+        &["next_data", "no next-step classifier"],
+    );
+    check(
+        [&train[..], &["--only", "nsc"]].concat(),
+        &["only", "no nsc network"],
+    );
+    // A --next-data path that does not exist, for a subtask that needs one.
+    check(
+        vec![
+            "train",
+            "--data",
+            "data",
+            "--task",
+            "banana",
+            "--subtask",
+            "reach-right",
+            "--out",
+            "run",
+            "--next-data",
+            "no-such-dir",
+        ],
+        &["no-such-dir", "no such dataset directory"],
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "a refused command wrote {left:?}");
+}
+
+#[test]
+fn tasks_into_a_closed_pipe_exits_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [&["tasks"][..], &["tasks", "--json"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gcda"))
+            .args(args)
+            .current_dir(dir.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Close the reading end at once, as `head -1` does after its line.
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{:?}: {err}", o.status);
+        assert!(err.is_empty(), "{err}");
+    }
+}
+
+/// Appending checks task, subtask and seed; `gcda train` refuses a dataset whose checksums do
+/// not match and an `--out` that is a dataset or a folder of other files; log lines written to a
+/// pipe carry no colour codes.
+#[test]
+fn appends_and_training_inputs_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let collect = |task: &str, subtask: &str, episodes: &str, seed: &str| {
+        gcda(
+            &[
+                "sim",
+                "collect",
+                "--task",
+                task,
+                "--subtask",
+                subtask,
+                "--episodes",
+                episodes,
+                "--seed",
+                seed,
+                "--out",
+                "data",
+            ],
+            dir.path(),
+        )
+    };
+    let o = collect("pick-coin", "pick-coin", "1", "3");
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("collected"), "the collection logs a line: {err}");
+    assert!(!err.contains('\u{1b}'), "colour codes in a piped log: {err:?}");
+
+    refused(
+        &collect("pick-coin", "pick-coin", "2", "4"),
+        &["episode 0", "--seed 4"],
+    );
+    refused(
+        &collect("banana", "grasp-banana", "2", "3"),
+        &["episode 0", "`pick-coin`", "`grasp-banana`"],
+    );
+    let ds = gcda_data::Dataset::open(dir.path().join("data")).unwrap();
+    assert_eq!(ds.num_episodes(), 1, "nothing was appended");
+
+    let train = |out: &str| {
+        gcda(
+            &[
+                "train",
+                "--data",
+                "data",
+                "--task",
+                "pick-coin",
+                "--subtask",
+                "pick-coin",
+                "--preset",
+                "tiny",
+                "--out",
+                out,
+            ],
+            dir.path(),
+        )
+    };
+    refused(&train("data"), &["dataset directory"]);
+    std::fs::create_dir(dir.path().join("notes")).unwrap();
+    std::fs::write(dir.path().join("notes/todo.txt"), "mine").unwrap();
+    refused(&train("notes"), &["notes", "not empty"]);
+
+    // One flipped byte in a data file: `validate` and `train` both see it.
+    let chunk = dir.path().join("data/data/chunk-000");
+    let file = std::fs::read_dir(&chunk)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "parquet"))
+        .unwrap();
+    let mut bytes = std::fs::read(&file).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x10;
+    std::fs::write(&file, bytes).unwrap();
+    let name = file.file_name().unwrap().to_string_lossy().into_owned();
+    refused(&train("run"), &[name.as_str(), "checksum", "--skip-validation"]);
+    assert!(!dir.path().join("run").exists());
+}
