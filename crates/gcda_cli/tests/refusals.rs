@@ -4,24 +4,10 @@
 // Helpers outside #[test] functions unwrap too: this file is test code throughout.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
-fn gcda(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gcda"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{gcda, text};
 
 fn refused(o: &Output, needles: &[&str]) {
     let t = text(o);
@@ -30,10 +16,6 @@ fn refused(o: &Output, needles: &[&str]) {
         assert!(t.contains(n), "`{n}` missing: {t}");
     }
     assert!(!t.contains("panicked"), "{t}");
-}
-
-fn check(dir: &Path, args: &[&str], needles: &[&str]) {
-    refused(&gcda(args, dir), needles);
 }
 
 #[test]
@@ -61,69 +43,73 @@ fn options_that_cannot_mean_anything_are_refused() {
         "run",
     ];
     let run = ["run", "--task", "pick-coin", "--models", "run", "--sim"];
-    let check = |args: Vec<&str>, needles: &[&str]| check(dir.path(), &args, needles);
-    check(
-        [&collect[..], &["--episodes", "0"]].concat(),
-        &["--episodes", "at least 1"],
-    );
-    check(
-        [&train[..], &["--epochs", "0"]].concat(),
-        &["--epochs", "at least 1"],
-    );
-    check(
-        [&train[..], &["--lr-scale", "0"]].concat(),
-        &["--lr-scale", "above 0"],
-    );
-    check(
-        [&train[..], &["--lr-scale=-1"]].concat(),
-        &["--lr-scale", "above 0"],
-    );
-    check(
-        [&train[..], &["--lr-scale", "inf"]].concat(),
-        &["--lr-scale", "above 0"],
-    );
-    check(
-        [&run[..], &["--trials", "0"]].concat(),
-        &["--trials", "at least 1"],
-    );
-    check(
-        [&run[..], &["--max-steps", "0"]].concat(),
-        &["--max-steps", "at least 1"],
-    );
-    check(
-        vec!["bench", "tolerance", "--subtask", "grasp-banana", "--scenes", "0"],
-        &["--scenes", "at least 1"],
-    );
-    check(
-        vec!["sim", "consecutive", "--episodes", "0"],
-        &["--episodes", "at least 1"],
-    );
-    // Options the subtask has no use for.
-    check(
-        [&train[..], &["--next-data", "next"]].concat(),
-        &["next_data", "no next-step classifier"],
-    );
-    check(
-        [&train[..], &["--only", "nsc"]].concat(),
-        &["only", "no nsc network"],
-    );
-    // A --next-data path that does not exist, for a subtask that needs one.
-    check(
-        vec![
-            "train",
-            "--data",
-            "data",
-            "--task",
-            "banana",
-            "--subtask",
-            "reach-right",
-            "--out",
-            "run",
-            "--next-data",
-            "no-such-dir",
-        ],
-        &["no-such-dir", "no such dataset directory"],
-    );
+    let cases: Vec<(Vec<&str>, &[&str])> = vec![
+        (
+            [&collect[..], &["--episodes", "0"]].concat(),
+            &["--episodes", "at least 1"],
+        ),
+        (
+            [&train[..], &["--epochs", "0"]].concat(),
+            &["--epochs", "at least 1"],
+        ),
+        (
+            [&train[..], &["--lr-scale", "0"]].concat(),
+            &["--lr-scale", "above 0"],
+        ),
+        (
+            [&train[..], &["--lr-scale=-1"]].concat(),
+            &["--lr-scale", "above 0"],
+        ),
+        (
+            [&train[..], &["--lr-scale", "inf"]].concat(),
+            &["--lr-scale", "above 0"],
+        ),
+        (
+            [&run[..], &["--trials", "0"]].concat(),
+            &["--trials", "at least 1"],
+        ),
+        (
+            [&run[..], &["--max-steps", "0"]].concat(),
+            &["--max-steps", "at least 1"],
+        ),
+        (
+            vec!["bench", "tolerance", "--subtask", "grasp-banana", "--scenes", "0"],
+            &["--scenes", "at least 1"],
+        ),
+        (
+            vec!["sim", "consecutive", "--episodes", "0"],
+            &["--episodes", "at least 1"],
+        ),
+        // Options the subtask has no use for.
+        (
+            [&train[..], &["--next-data", "next"]].concat(),
+            &["next_data", "no next-step classifier"],
+        ),
+        (
+            [&train[..], &["--only", "nsc"]].concat(),
+            &["only", "no nsc network"],
+        ),
+        // A --next-data path that does not exist, for a subtask that needs one.
+        (
+            vec![
+                "train",
+                "--data",
+                "data",
+                "--task",
+                "banana",
+                "--subtask",
+                "reach-right",
+                "--out",
+                "run",
+                "--next-data",
+                "no-such-dir",
+            ],
+            &["no-such-dir", "no such dataset directory"],
+        ),
+    ];
+    for (args, needles) in cases {
+        refused(&gcda(&args, dir.path()), needles);
+    }
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert!(left.is_empty(), "a refused command wrote {left:?}");
 }
