@@ -59,6 +59,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         stop_after: None,
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
+        gripper_action: Default::default(),
         augment: Default::default(),
     })
     .unwrap();
@@ -286,7 +287,7 @@ fn coin_trials<'a>() -> TrialOptions<'a> {
         rrd: None,
         max_steps: 12,
         oracle_gaze: false,
-        idle_arm: Default::default(),
+        controller: Default::default(),
         scene: Default::default(),
     }
 }

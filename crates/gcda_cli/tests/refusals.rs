@@ -73,6 +73,18 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--max-steps", "at least 1"],
         ),
         (
+            [&run[..], &["--close-at", "0"]].concat(),
+            &["--close-at", "must lie in (0, 1]"],
+        ),
+        (
+            [&run[..], &["--close-at", "NaN"]].concat(),
+            &["--close-at", "must lie in (0, 1]"],
+        ),
+        (
+            [&train[..], &["--gripper-action", "open"]].concat(),
+            &["--gripper-action", "expected `delta` or `absolute`"],
+        ),
+        (
             vec!["bench", "tolerance", "--subtask", "grasp-banana", "--scenes", "0"],
             &["--scenes", "at least 1"],
         ),

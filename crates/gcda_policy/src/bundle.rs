@@ -39,6 +39,89 @@ pub struct Normalizers {
     /// states are normalised as `s_t` ([`Normalizers::state`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<TrajectoryNormalizer>,
+    /// What the action's two gripper values mean to the networks that predict actions (absent,
+    /// also in run directories without the field: [`GripperAction::Delta`], the paper's).
+    /// [`Normalizers::action`] holds the statistics of the values in this form.
+    #[serde(default, skip_serializing_if = "GripperAction::is_delta")]
+    pub gripper_action: GripperAction,
+}
+
+/// The form of the gripper values of an action target (paper-silent on how the gripper is
+/// predicted; its action is "the difference between adjacent states", so the gripper is a delta).
+///
+/// An expert closes in one tick and then commands no change, so the delta target is a single
+/// spike per episode, and a local network that does not see the gripper command must decide from
+/// the image alone when to fire it and how large. A spike spread over several ticks or cut short
+/// integrates to a grasp that never finishes (GraspNeck at 600 demonstrations: the command stalls
+/// near 0.8 and creeps up while the hand drifts, docs/benchmarks.md). The absolute form trains on
+/// the command itself, `g_{t+1} = g_t + delta`, which the image shows (open or closed fingers); at
+/// run time the delta sent is the predicted command minus the current one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GripperAction {
+    /// The change of the gripper command (the paper's action: the difference of adjacent states).
+    #[default]
+    Delta,
+    /// The next gripper command `g_{t+1}`; converted to a delta against the measured state.
+    Absolute,
+}
+
+/// Positions of the two gripper values in the 14-d action and in the 20-d state.
+const GRIPPER_IN_ACTION: [usize; 2] = [6, 13];
+const GRIPPER_IN_STATE: [usize; 2] = [9, 19];
+
+impl GripperAction {
+    fn is_delta(&self) -> bool {
+        *self == GripperAction::Delta
+    }
+
+    /// The raw target of action `action` (14-d) taken from state `state` (20-d).
+    pub fn encode(&self, state: &[f32], action: &[f32]) -> Vec<f32> {
+        let mut out = action.to_vec();
+        if *self == GripperAction::Absolute {
+            for (a, s) in GRIPPER_IN_ACTION.into_iter().zip(GRIPPER_IN_STATE) {
+                if let (Some(o), Some(g)) = (out.get_mut(a), state.get(s)) {
+                    *o += g;
+                }
+            }
+        }
+        out
+    }
+
+    /// The action (14-d, deltas) of raw target `target` predicted at state `state`: the inverse
+    /// of [`GripperAction::encode`].
+    pub fn decode(&self, state: &[f32], target: &[f32]) -> Vec<f32> {
+        let mut out = target.to_vec();
+        if *self == GripperAction::Absolute {
+            for (a, s) in GRIPPER_IN_ACTION.into_iter().zip(GRIPPER_IN_STATE) {
+                if let (Some(o), Some(g)) = (out.get_mut(a), state.get(s)) {
+                    *o -= g;
+                }
+            }
+        }
+        out
+    }
+}
+
+impl std::str::FromStr for GripperAction {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "delta" => Ok(GripperAction::Delta),
+            "absolute" => Ok(GripperAction::Absolute),
+            other => Err(format!("`{other}`: expected `delta` or `absolute`")),
+        }
+    }
+}
+
+impl std::fmt::Display for GripperAction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GripperAction::Delta => "delta",
+            GripperAction::Absolute => "absolute",
+        })
+    }
 }
 
 impl Normalizers {
@@ -250,6 +333,7 @@ mod tests {
             force_torque: n(0.0)?,
             gaze: n(0.0)?,
             trajectory: None,
+            gripper_action: GripperAction::Delta,
         };
         let json = serde_json::to_value(&with).map_err(|e| e.to_string())?;
         assert_eq!(with.goal().mean, [5.0, 5.0]);
@@ -291,10 +375,35 @@ mod tests {
             force_torque: n(0.0, 1.0)?,
             gaze: n(0.0, 1.0)?,
             trajectory: Some(t),
+            gripper_action: GripperAction::Delta,
         };
         // Without a goal (NoGC) the row is an absolute state.
         assert_eq!(norms.normalize_trajectory_state(&s, None, 1)?, s.to_vec());
         assert_eq!(norms.normalize_trajectory_state(&s, Some(&goal), 1)?, y);
         Ok(())
+    }
+
+    #[test]
+    fn an_absolute_gripper_target_is_the_next_command_and_decodes_to_the_delta() {
+        let mut state = [0.0f32; 20];
+        state[9] = 0.4;
+        state[19] = 1.0;
+        let mut action = [0.01f32; 14];
+        action[6] = 0.6;
+        action[13] = 0.0;
+        let y = GripperAction::Absolute.encode(&state, &action);
+        assert!((y[6] - 1.0).abs() < 1e-6 && (y[13] - 1.0).abs() < 1e-6, "{y:?}");
+        assert_eq!(y[0], 0.01);
+        let back = GripperAction::Absolute.decode(&state, &y);
+        assert!(
+            back.iter().zip(&action).all(|(a, b)| (a - b).abs() < 1e-6),
+            "{back:?}"
+        );
+        assert_eq!(GripperAction::Delta.encode(&state, &action), action.to_vec());
+        // Run directories without the field read as delta, and delta is not written.
+        let json = serde_json::to_string(&GripperAction::Absolute).unwrap_or_default();
+        assert_eq!(json, "\"absolute\"");
+        assert_eq!("absolute".parse::<GripperAction>(), Ok(GripperAction::Absolute));
+        assert!("open".parse::<GripperAction>().is_err());
     }
 }

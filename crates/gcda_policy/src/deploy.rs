@@ -350,6 +350,7 @@ impl TrainedPolicy {
                 1e-3,
             )?,
             trajectory: None,
+            gripper_action: Default::default(),
         };
         let classifier = |n| match preset {
             Preset::Paper => ConvClassifierConfig::paper(n),
@@ -443,11 +444,12 @@ impl TrainedPolicy {
         };
         let goal = goal_raw.as_deref().map(state_of);
         if let Some(action) = out.action {
-            let a = self
+            let target = self
                 .norms
                 .action
                 .denormalize_row(&host("action", action)?)
                 .map_err(|e| e.to_string())?;
+            let a = self.norms.gripper_action.decode(&state, &target);
             return Ok(PolicyOutput::Step {
                 goal,
                 action: action_of(&a),
@@ -553,9 +555,10 @@ impl SubtaskPolicy for TrainedPolicy {
                         ft,
                     )
                     .map_err(|e| PolicyError::new("local", e.to_string()))?;
-                let a = host("action", out.action)
+                let target = host("action", out.action)
                     .and_then(|v| self.norms.action.denormalize_row(&v).map_err(|e| e.to_string()))
                     .map_err(fail("local"))?;
+                let a = self.norms.gripper_action.decode(&input.state.encode(), &target);
                 let goal = match out.relative_goal {
                     Some(g) => {
                         let rel = host("relative goal", g)
@@ -728,6 +731,7 @@ mod tests {
             force_torque: id(6),
             gaze: id(4),
             trajectory: None,
+            gripper_action: Default::default(),
         };
         std::fs::write(run.join(POLICY_FILE), serde_json::to_vec(&manifest).unwrap()).unwrap();
         std::fs::write(run.join(NORMALIZERS_FILE), serde_json::to_vec(&norms).unwrap()).unwrap();

@@ -19,6 +19,8 @@
 //! - A policy error or too many consecutive safety holds abort the subtask with the robot holding.
 //! - [`IdleArm`]: what the arm that Table I does not name does. The paper executes the networks'
 //!   output for both arms; [`IdleArm::Hold`] keeps that arm where the subtask found it instead.
+//! - [`ControllerConfig::close_at`]: off by default (the paper); set, a gripper command past it is
+//!   sent fully closed, so a grasp the network has begun is finished in one tick.
 //!
 //! The controller is pure: no clock, no I/O. The in-process loop ([`crate::run`]) and a policy
 //! server both call [`SubtaskController::decide`], so they produce identical commands.
@@ -64,6 +66,15 @@ pub struct ControllerConfig {
     /// name one; where both arms act, as in Move, both always follow the networks).
     #[serde(default)]
     pub idle_arm: IdleArm,
+    /// Commit to a grasp: a command of the effective arm's gripper at or above this value (a
+    /// local step's current command plus its delta, or a planned state) is sent as fully closed
+    /// (1.0). `None` (the paper): the networks' command as it is. Our addition, paper-silent: the
+    /// demonstrators close in one tick, and a network that has learned the close only partly
+    /// commands a gripper that stalls short of closed while the hand drifts on (GraspNeck at 600
+    /// demonstrations: ~0.8 for 15-20 ticks, docs/benchmarks.md). No simulated demonstrator
+    /// commands more than 0.5 before it closes.
+    #[serde(default)]
+    pub close_at: Option<f32>,
 }
 
 /// What the arm that a subtask does not name as effective does while the subtask runs.
@@ -124,6 +135,7 @@ impl ControllerConfig {
             goal_reached_m: 0.01,
             lifted_m: default_lifted_m(),
             idle_arm: IdleArm::default(),
+            close_at: None,
         }
     }
 }
@@ -420,6 +432,13 @@ impl SubtaskController {
                     if let Some((arm, _)) = self.held {
                         *action.get_mut(arm) = ArmAction::default();
                     }
+                    if let (Some(at), Some(arm)) = (self.config.close_at, self.spec.effective_arm) {
+                        let g = obs.state.get(arm).gripper;
+                        let a = action.get_mut(arm);
+                        if g + a.delta_gripper >= at {
+                            a.delta_gripper = 1.0 - g;
+                        }
+                    }
                     let goal = self.goal;
                     self.plan_type = None;
                     let reached = goal.is_some_and(|g| within(&obs.state, &g, self.config.goal_reached_m));
@@ -433,9 +452,15 @@ impl SubtaskController {
                 }
             }
         }
-        let Some(next) = self.plan.pop_front() else {
+        let Some(mut next) = self.plan.pop_front() else {
             return Ok(None);
         };
+        if let (Some(at), Some(arm)) = (self.config.close_at, self.spec.effective_arm) {
+            let g = &mut next.get_mut(arm).gripper;
+            if *g >= at {
+                *g = 1.0;
+            }
+        }
         if self.plan.is_empty() && kind == ActionType::Global && self.ends_on_trajectory() {
             self.status = Status::Done {
                 reason: EndReason::TrajectoryEnd,

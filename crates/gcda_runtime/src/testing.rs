@@ -127,6 +127,8 @@ pub struct Scripted {
     /// Every planned state, goal and local step also moves the left (idle) arm by this much
     /// along y: the prediction error of an arm the subtask does not use.
     pub left_drift_m: f32,
+    /// The gripper command local steps close to (1.0: fully; less: a close that stalls short).
+    pub close_to: f32,
     /// The robot's last observed state.
     pub seen: Seen,
 }
@@ -144,6 +146,7 @@ impl Scripted {
             local_first: false,
             lift_per_tick_m: 0.0,
             left_drift_m: 0.0,
+            close_to: 1.0,
         }
     }
     fn dist(&self, s: &BimanualState) -> f32 {
@@ -237,7 +240,7 @@ impl SubtaskPolicy for Scripted {
         a.right.delta_position_m[0] = d.clamp(-0.01, 0.01);
         a.left.delta_position_m[1] = self.left_drift_m;
         if d.abs() < 0.003 || self.local_first {
-            a.right.delta_gripper = 1.0 - input.state.right.gripper;
+            a.right.delta_gripper = self.close_to - input.state.right.gripper;
         }
         if input.state.right.gripper >= 0.99 {
             a.right.delta_position_m[2] = self.lift_per_tick_m;

@@ -356,3 +356,36 @@ fn a_held_idle_arm_stays_where_the_subtask_found_it() {
     assert!(held.abs() < 1e-6, "the held left hand moved {held} m");
     assert!(held_goal < 1e-6, "{held_goal}");
 }
+
+#[test]
+fn a_stalled_close_times_out_unless_the_controller_commits_to_the_grasp() {
+    // The scripted local network closes the right gripper only to 0.8, short of GraspNeck's
+    // closed threshold (0.9): followed as it is, the subtask never ends; with `close_at` 0.7 the
+    // command is sent fully closed and the subtask ends on the closed gripper.
+    let run_with = |close_at| {
+        let mut robot = PointRobot::new(-0.2);
+        let mut policy = Scripted::new(0.1, &robot.seen);
+        policy.close_to = 0.8;
+        let config = ControllerConfig {
+            close_at,
+            max_steps: 60,
+            ..ControllerConfig::for_preset(VisionPreset::SIM)
+        };
+        let mut ctl = SubtaskController::new(SubtaskId::GraspNeck.spec(), config);
+        let out = run_subtask(&mut robot, &mut ManualClock::default(), &mut ctl, &mut policy);
+        (out.status, robot.state.right.gripper)
+    };
+    let (status, gripper) = run_with(None);
+    assert_eq!(status, Status::TimedOut);
+    assert!((gripper - 0.8).abs() < 1e-4, "{gripper}");
+    let (status, gripper) = run_with(Some(0.7));
+    assert_eq!(
+        status,
+        Status::Done {
+            reason: EndReason::GripperClosed
+        }
+    );
+    assert_eq!(gripper, 1.0);
+    // A threshold above the stalled command changes nothing.
+    assert_eq!(run_with(Some(0.85)).0, Status::TimedOut);
+}

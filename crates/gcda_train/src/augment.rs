@@ -45,6 +45,17 @@ pub struct AugmentConfig {
     /// before it existed.
     #[serde(default)]
     pub crop_shift_px: f32,
+    /// Erase rectangles of the gaze predictor's global image as well (the paper applies its
+    /// augmentation to every network). The gaze target is a banana of a few pixels in a 128x72
+    /// image; a rectangle of up to a third of one eye's image can hide it from that eye, leaving a
+    /// label no image supports. Photometric jitter applies either way. True in manifests written
+    /// before it existed.
+    #[serde(default = "yes")]
+    pub erase_gaze: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for AugmentConfig {
@@ -58,6 +69,7 @@ impl Default for AugmentConfig {
             erase_area: [0.02, 0.33],
             erase_aspect: [0.3, 3.3],
             crop_shift_px: 8.0,
+            erase_gaze: true,
         }
     }
 }
@@ -74,6 +86,20 @@ impl AugmentConfig {
             erase_area: [0.0, 0.0],
             erase_aspect: [1.0, 1.0],
             crop_shift_px: 0.0,
+            erase_gaze: false,
+        }
+    }
+
+    /// The augmentation of network `gaze` (true: the gaze predictor): without erasing where
+    /// [`AugmentConfig::erase_gaze`] is off.
+    pub fn for_network(&self, gaze: bool) -> Self {
+        if gaze && !self.erase_gaze {
+            Self {
+                erase_prob: 0.0,
+                ..*self
+            }
+        } else {
+            *self
         }
     }
 }
@@ -287,5 +313,17 @@ mod tests {
         assert!(l > expect / 2 && l < expect * 2, "{l} vs {expect}");
         assert!(r > expect / 2 && r < expect * 2);
         assert_ne!(a.left, a.right);
+
+        // Without erasing for the gaze predictor, its images keep every pixel under jitter-free
+        // settings; the other networks still erase.
+        cfg.erase_gaze = false;
+        let mut g = scene();
+        augment_stereo(&mut [&mut g], &cfg.for_network(true), 9);
+        assert_eq!(g, scene());
+        let mut o = scene();
+        augment_stereo(&mut [&mut o], &cfg.for_network(false), 9);
+        assert_eq!(o, a);
+        cfg.erase_gaze = true;
+        assert_eq!(cfg.for_network(true), cfg);
     }
 }

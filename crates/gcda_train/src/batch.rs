@@ -12,7 +12,7 @@ use crate::data::SubtaskData;
 use crate::error::{Result, TrainError};
 use burn::tensor::{Device, Tensor, TensorData};
 use gcda_nn::norm::Normalizer;
-pub use gcda_policy::bundle::{Normalizers, TrajectoryNormalizer};
+pub use gcda_policy::bundle::{GripperAction, Normalizers, TrajectoryNormalizer};
 use gcda_types::StereoImage;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -174,6 +174,7 @@ pub fn fit_normalizers(
     episodes: &[usize],
     goal_statistics: GoalStatistics,
     trajectory_statistics: TrajectoryStatistics,
+    gripper_action: GripperAction,
 ) -> Result<Normalizers> {
     let all = data.indices(episodes, |_| true);
     let acting = data.indices(episodes, |i| data.remaining(i) > 0);
@@ -209,7 +210,13 @@ pub fn fit_normalizers(
             )?),
         },
         action: norm(
-            moments(acting.iter().map(|&i| data.samples[i].action.to_vec()), 14),
+            moments(
+                acting.iter().map(|&i| {
+                    let s = &data.samples[i];
+                    gripper_action.encode(&s.state, &s.action)
+                }),
+                14,
+            ),
             1e-4,
             "action",
         )?,
@@ -235,6 +242,7 @@ pub fn fit_normalizers(
             TrajectoryStatistics::Absolute => None,
             TrajectoryStatistics::GoalRelative => Some(fit_trajectory(data, episodes)?),
         },
+        gripper_action,
     })
 }
 
@@ -452,7 +460,8 @@ impl LoaderSpec {
             out.state.extend(norm(&n.state, &s.state)?);
             out.gaze_px.extend_from_slice(&gaze);
             out.gaze.extend(norm(&n.gaze, &gaze)?);
-            out.action.extend(norm(&n.action, &s.action)?);
+            out.action
+                .extend(norm(&n.action, &n.gripper_action.encode(&s.state, &s.action))?);
             let goal = data.goal(it.index);
             let rel: Vec<f32> = goal.iter().zip(&s.state).map(|(a, b)| a - b).collect();
             out.relative_goal.extend(norm(&n.relative_goal, &rel)?);

@@ -120,6 +120,7 @@ pub fn train_step_timings(preset: Preset, steps: usize) -> Result<Vec<StepTiming
         force_torque: id(6),
         gaze: id(4),
         trajectory: None,
+        gripper_action: Default::default(),
     });
     let mut out = vec![];
     if let LocalNetConfig::Reactive(cfg) = Method::GcDa.local_config(preset, false) {

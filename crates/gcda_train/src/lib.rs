@@ -31,7 +31,7 @@ pub mod split;
 pub mod synthetic_gaze;
 
 pub use augment::{AugmentConfig, augment_stereo};
-pub use batch::{GoalStatistics, TrajectoryStatistics};
+pub use batch::{GoalStatistics, GripperAction, TrajectoryStatistics};
 pub use error::TrainError;
 pub use metrics::{MetricRow, MetricsLog};
 pub use run::{LrDecay, NetworkKind, Schedule, TrainOptions, TrainSummary, check_options, train};

@@ -14,7 +14,9 @@
 //! its episode's case, the NSC on every frame of both subtasks (0 = this subtask, 1 = next).
 
 use crate::augment::AugmentConfig;
-use crate::batch::{GoalStatistics, ImageSource, Item, LoaderSpec, TrajectoryStatistics, fit_normalizers};
+use crate::batch::{
+    GoalStatistics, GripperAction, ImageSource, Item, LoaderSpec, TrajectoryStatistics, fit_normalizers,
+};
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError, io};
 use crate::fit::{FitConfig, FitEnd, FitState, fit, progress_bar};
@@ -260,6 +262,8 @@ pub struct TrainOptions {
     pub goal_statistics: GoalStatistics,
     /// Statistics of a goal-conditioned trajectory's states.
     pub trajectory_statistics: TrajectoryStatistics,
+    /// The form of the action's gripper values (paper: delta).
+    pub gripper_action: GripperAction,
     /// Augmentation of training images (photometric jitter, erasing, crop shift).
     pub augment: AugmentConfig,
 }
@@ -291,6 +295,9 @@ pub struct TrainConfig {
     /// Statistics of a goal-conditioned trajectory's states (manifests without it: absolute).
     #[serde(default = "TrajectoryStatistics::legacy")]
     pub trajectory_statistics: TrajectoryStatistics,
+    /// The form of the action's gripper values (manifests without it: delta).
+    #[serde(default)]
+    pub gripper_action: GripperAction,
 }
 
 /// One network's line in the summary.
@@ -520,6 +527,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         &split.train,
         opts.goal_statistics,
         opts.trajectory_statistics,
+        opts.gripper_action,
     )?);
     let adopt = opts.preset == Preset::Tiny;
     let augment = opts.augment;
@@ -790,6 +798,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         next_data: opts.next_data.clone(),
         goal_statistics: opts.goal_statistics,
         trajectory_statistics: opts.trajectory_statistics,
+        gripper_action: opts.gripper_action,
     };
     let config_json = serde_json::to_value(&config).map_err(|e| config_error("config", e.to_string()))?;
     let manifest = RunManifest {
@@ -859,7 +868,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             norms: Arc::clone(&norms),
             image: p.image,
             batch_size: optim.batch_size,
-            augment,
+            augment: augment.for_network(p.kind == NetworkKind::Gaze),
             max_len: p.max_len,
             goal_relative_trajectory: match &p.plan {
                 Plan::Global(j) => j.goal_relative_trajectory(),

@@ -1,6 +1,7 @@
 //! The batch loader on simulator data: the crop-position shift (a dataset recorded with a fovea
 //! margin gives the networks the same crops as one without in validation, and in training moves
-//! each crop and its gaze input together) and the goal-relative trajectory targets.
+//! each crop and its gaze input together), the goal-relative trajectory targets and the absolute
+//! gripper target.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
@@ -8,7 +9,7 @@ use gcda_train::AugmentConfig;
 use gcda_train::augment::{crop_shift, sample_seed};
 use gcda_train::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
 use gcda_train::data::SubtaskData;
-use gcda_train::{GoalStatistics, TrajectoryStatistics};
+use gcda_train::{GoalStatistics, GripperAction, TrajectoryStatistics};
 use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -39,6 +40,7 @@ fn spec(data: &Arc<SubtaskData>, augment: AugmentConfig) -> LoaderSpec {
                 &[0, 1, 2],
                 GoalStatistics::GoalFrames,
                 TrajectoryStatistics::Absolute,
+                GripperAction::Delta,
             )
             .unwrap(),
         ),
@@ -60,6 +62,7 @@ fn goal_relative_trajectory_targets_decode_to_the_demonstrated_states_against_th
         &[0, 1, 2],
         GoalStatistics::GoalFrames,
         TrajectoryStatistics::GoalRelative,
+        GripperAction::Delta,
     )
     .unwrap();
     let table = norms.trajectory.clone().expect("goal-relative statistics");
@@ -212,4 +215,59 @@ fn the_margin_window_holds_the_crop_and_training_moves_crop_and_gaze_together() 
     );
     assert_eq!(crop_shift(6.0, 0, 9), [0, 0]);
     assert_eq!(crop_shift(0.0, 10, 9), [0, 0]);
+}
+
+#[test]
+fn an_absolute_gripper_target_is_the_next_command_of_the_demonstration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data =
+        Arc::new(SubtaskData::load(&collect(tmp.path(), 0), SubtaskId::GraspBanana, 2, &|| {}).unwrap());
+    let fit = |g| {
+        fit_normalizers(
+            &data,
+            &[0, 1, 2],
+            GoalStatistics::GoalFrames,
+            TrajectoryStatistics::Absolute,
+            g,
+        )
+        .unwrap()
+    };
+    let mut spec = spec(&data, AugmentConfig::none());
+    spec.norms = Arc::new(fit(GripperAction::Absolute));
+    assert_eq!(spec.norms.gripper_action, GripperAction::Absolute);
+    let items: Vec<Item> = (0..data.samples.len())
+        .filter(|&i| data.remaining(i) > 0)
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect();
+    let b = spec.build(&items, None).unwrap();
+    let mut closing = 0;
+    for (row, it) in items.iter().enumerate() {
+        let y = spec
+            .norms
+            .action
+            .denormalize_row(&b.action[row * 14..row * 14 + 14])
+            .unwrap();
+        // GraspBanana's acting hand is the left one: its target is the command of the next frame.
+        let next = &data.samples[it.index + 1].state;
+        assert!(
+            (y[6] - next[9]).abs() < 1e-4,
+            "row {row}: {} against {}",
+            y[6],
+            next[9]
+        );
+        assert!((y[13] - next[19]).abs() < 1e-4, "row {row}");
+        let a = spec
+            .norms
+            .gripper_action
+            .decode(&data.samples[it.index].state, &y);
+        assert!((a[6] - data.samples[it.index].action[6]).abs() < 1e-4);
+        closing += usize::from(data.samples[it.index].action[6] > 0.1);
+    }
+    assert!(closing > 0, "no demonstration closes its gripper");
+    // The delta form keeps the dataset's action.
+    assert_ne!(fit(GripperAction::Delta).action, spec.norms.action);
 }

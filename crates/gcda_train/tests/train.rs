@@ -51,6 +51,7 @@ fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
         stop_after: None,
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
+        gripper_action: Default::default(),
         augment: Default::default(),
     }
 }
@@ -225,6 +226,14 @@ fn clear_errors() {
         gcda_train::TrajectoryStatistics::Absolute => gcda_train::TrajectoryStatistics::GoalRelative,
         gcda_train::TrajectoryStatistics::GoalRelative => gcda_train::TrajectoryStatistics::Absolute,
     };
+    let e = train(&o).unwrap_err();
+    assert!(
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        "{e}"
+    );
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.resume = true;
+    o.gripper_action = gcda_train::GripperAction::Absolute;
     let e = train(&o).unwrap_err();
     assert!(
         matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),

@@ -235,6 +235,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         stop_after: None,
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
+        gripper_action: Default::default(),
         augment: Default::default(),
     })
     .context("training")?;
@@ -268,7 +269,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             rrd: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
-            idle_arm: Default::default(),
+            controller: Default::default(),
             scene: Default::default(),
         },
     )?;

@@ -73,15 +73,49 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
+    /// How the controller treats the networks' output.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
+    /// The simulator's backdrop, object and gripper (as `gcda sim collect`'s; evaluate with the
+    /// gripper the demonstrations were recorded with).
+    #[command(flatten)]
+    pub scene: SceneArgs,
+}
+
+/// Switches of the controller that departs from the networks' raw output (`gcda run`, `gcda
+/// serve`); the defaults are the paper's.
+#[derive(Debug, Clone, Copy, Default, Args)]
+pub struct ControllerArgs {
     /// What the arm that the subtask's Table I row does not name as effective does: `follow`
     /// executes the networks' output for both arms (the paper), `hold` keeps it where the subtask
     /// found it (`gcda_runtime::IdleArm`).
     #[arg(long, default_value_t = IdleArm::default())]
     pub idle_arm: IdleArm,
-    /// The simulator's backdrop, object and gripper (as `gcda sim collect`'s; evaluate with the
-    /// gripper the demonstrations were recorded with).
-    #[command(flatten)]
-    pub scene: SceneArgs,
+    /// Send the effective arm's gripper fully closed once its command reaches this value (above
+    /// 0, at most 1; `gcda_runtime::ControllerConfig::close_at`). Unset: the command as the
+    /// networks give it (the paper).
+    #[arg(long, value_parser = parse_close_at)]
+    pub close_at: Option<f32>,
+}
+
+fn parse_close_at(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("not a number: {e}"))?;
+    if v > 0.0 && v <= 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v}: must lie in (0, 1] (0 open, 1 closed)"))
+    }
+}
+
+impl ControllerArgs {
+    /// The controller configuration at `preset` with these switches.
+    pub fn config(&self, preset: VisionPreset) -> ControllerConfig {
+        ControllerConfig {
+            idle_arm: self.idle_arm,
+            close_at: self.close_at,
+            ..ControllerConfig::for_preset(preset)
+        }
+    }
 }
 
 /// What [`closed_loop_trials`] runs and writes besides its result.
@@ -106,8 +140,8 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`super::oracle`]).
     pub oracle_gaze: bool,
-    /// What the arm the subtask does not name as effective does.
-    pub idle_arm: IdleArm,
+    /// The controller's switches.
+    pub controller: ControllerArgs,
     /// Backdrop, object and gripper of the simulated scenes.
     pub scene: SceneArgs,
 }
@@ -207,7 +241,7 @@ pub fn closed_loop_trials(
         rrd,
         max_steps,
         oracle_gaze,
-        idle_arm,
+        controller,
         scene,
     } = *options;
     let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
@@ -272,8 +306,7 @@ pub fn closed_loop_trials(
         };
         let config = ControllerConfig {
             max_steps,
-            idle_arm,
-            ..ControllerConfig::for_preset(preset)
+            ..controller.config(preset)
         };
         let mut controller = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
         let mut clock = ManualClock::default();
@@ -516,7 +549,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             rrd: args.rrd.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
-            idle_arm: args.idle_arm,
+            controller: args.controller,
             scene: args.scene,
         },
     )?;

@@ -4,13 +4,14 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use gcda_policy::deploy::TrainedProvider;
-use gcda_runtime::{ControllerConfig, IdleArm, PolicyError, PolicyProvider};
+use gcda_runtime::{PolicyError, PolicyProvider};
 use gcda_server::{DEFAULT_MAX_STREAMS, ServerConfig, serve};
 use gcda_types::TaskId;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use super::run::ControllerArgs;
 use super::sim::PresetArg;
 
 /// Arguments of `gcda serve`.
@@ -37,11 +38,9 @@ pub struct ServeArgs {
     /// Camera preset of the robot's images.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
-    /// What the arm that the subtask's Table I row does not name as effective does: `follow`
-    /// executes the networks' output for both arms (the paper), `hold` keeps it where the subtask
-    /// found it (`gcda_runtime::IdleArm`).
-    #[arg(long, default_value_t = IdleArm::default())]
-    pub idle_arm: IdleArm,
+    /// How the controller treats the networks' output.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
 }
 
 fn parse_max_streams(s: &str) -> Result<usize, String> {
@@ -57,10 +56,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let mut config = ServerConfig::new(
         args.task.name(),
         Vec::new(),
-        ControllerConfig {
-            idle_arm: args.idle_arm,
-            ..ControllerConfig::for_preset(args.preset.preset())
-        },
+        args.controller.config(args.preset.preset()),
     );
     config.token = args.token.clone();
     config.max_streams = args.max_streams;

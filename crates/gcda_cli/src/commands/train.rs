@@ -83,12 +83,22 @@ pub struct TrainArgs {
     /// the same number of steps before their goal; decoded against the predicted goal).
     #[arg(long, default_value_t = gcda_train::TrajectoryStatistics::default())]
     pub trajectory_statistics: gcda_train::TrajectoryStatistics,
+    /// What the networks that predict actions learn for each gripper: `delta` (the change of
+    /// the command, the paper's action) or `absolute` (the next command, sent as its difference
+    /// from the current one).
+    #[arg(long, default_value_t = gcda_train::GripperAction::default())]
+    pub gripper_action: gcda_train::GripperAction,
     /// Crop-position shift of the foveated image in training, standard deviation per axis in raw
     /// pixels, within the dataset's margin (`gcda sim collect --fovea-margin`; without one no
     /// crop moves). The gaze input moves with the crop, as the predicted gaze's error moves both
     /// at run time. 0 disables it.
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px)]
     pub crop_shift_px: f32,
+    /// Whether random erasing also applies to the gaze predictor's global image (`true`, the
+    /// paper's augmentation of every network, or `false`: photometric jitter only, so no
+    /// rectangle hides the few-pixel gaze target from one eye).
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_gaze, action = clap::ArgAction::Set)]
+    pub erase_gaze: bool,
     /// Train without verifying the datasets first. By default every file that `meta/gcda.json`
     /// records is checked against its SHA-256 (--data and --next-data) and a dataset that does not
     /// match is refused: one read of the bytes, the cheapest check that sees a changed value,
@@ -144,8 +154,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         stop_after: args.stop_after,
         goal_statistics: args.goal_statistics,
         trajectory_statistics: args.trajectory_statistics,
+        gripper_action: args.gripper_action,
         augment: gcda_train::AugmentConfig {
             crop_shift_px: args.crop_shift_px,
+            erase_gaze: args.erase_gaze,
             ..Default::default()
         },
     };
