@@ -101,6 +101,30 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--only", "nsc"]].concat(),
             &["only", "no nsc network"],
         ),
+        (
+            [&train[..], &["--only", "gaze", "--gripper-action", "absolute"]].concat(),
+            &["gripper_action", "no network trained here predicts actions"],
+        ),
+        (
+            vec![
+                "train",
+                "--data",
+                "data",
+                "--task",
+                "banana",
+                "--subtask",
+                "grasp-banana",
+                "--out",
+                "run",
+                "--gripper-action",
+                "absolute",
+            ],
+            &["gripper_action", "`grasp-banana` with method `gc-da`"],
+        ),
+        (
+            [&train[..], &["--only", "local", "--erase-gaze", "false"]].concat(),
+            &["erase_gaze", "not trained here"],
+        ),
         // A --next-data path that does not exist, for a subtask that needs one.
         (
             vec![

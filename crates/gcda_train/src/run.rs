@@ -28,7 +28,7 @@ use gcda_policy::Method;
 use gcda_policy::bundle::{Architecture, NetworkEntry, POLICY_FILE, PolicyManifest, Role};
 use gcda_policy::classifier::ConvClassifierConfig;
 use gcda_policy::gaze::GazePredictorConfig;
-use gcda_policy::method::{LocalNetConfig, Preset};
+use gcda_policy::method::{ActionKind, LocalNetConfig, Preset};
 use gcda_types::{ActionTypeLabel, HardToReachCase, SubtaskId, TaskId};
 use indicatif::MultiProgress;
 use serde::{Deserialize, Serialize};
@@ -436,7 +436,9 @@ fn has_network(subtask: SubtaskId, kind: NetworkKind) -> bool {
 /// Refuses options that cannot mean anything, before any data is read ([`train`] calls it
 /// first): a subtask of another task or without networks, `--only` naming a network the subtask
 /// does not have, `next_data` for a subtask without a next-step classifier or at a path that is
-/// not a directory, and an `out` that [`RunDir::check_new`] refuses (unless resuming).
+/// not a directory, an absolute gripper target where no trained network predicts actions, the gaze
+/// predictor's erasing switched off where it is not trained, and an
+/// `out` that [`RunDir::check_new`] refuses (unless resuming).
 pub fn check_options(opts: &TrainOptions) -> Result<()> {
     let spec = opts.subtask.spec();
     if !opts.task.spec().subtasks.contains(&opts.subtask) {
@@ -487,6 +489,28 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             return Err(config_error(
                 "next_data",
                 format!("{}: no such dataset directory", next.display()),
+            ));
+        }
+    }
+    let trained = |k: NetworkKind| opts.only.as_ref().is_none_or(|o| o.contains(&k));
+    if !opts.augment.erase_gaze && !trained(NetworkKind::Gaze) {
+        return Err(config_error(
+            "augment.erase_gaze",
+            "the gaze predictor is not trained here (--only), so its erasing cannot be switched off".into(),
+        ));
+    }
+    if opts.gripper_action != GripperAction::Delta {
+        let sw = opts.method.switches();
+        let acts = (spec.has_local() && sw.local_kind == ActionKind::Reactive && trained(NetworkKind::Local))
+            || (sw.global_kind == ActionKind::Reactive && trained(NetworkKind::Global));
+        if !acts {
+            return Err(config_error(
+                "gripper_action",
+                format!(
+                    "no network trained here predicts actions (`{}` with method `{}`): only reactive networks have a gripper action",
+                    opts.subtask.name(),
+                    opts.method.name()
+                ),
             ));
         }
     }

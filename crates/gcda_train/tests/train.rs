@@ -231,12 +231,20 @@ fn clear_errors() {
         matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
         "{e}"
     );
+    // An absolute gripper target for a gaze predictor alone means nothing: refused before the
+    // resume is looked at.
     let mut o = options(&out, &[NetworkKind::Gaze], 1);
     o.resume = true;
     o.gripper_action = gcda_train::GripperAction::Absolute;
     let e = train(&o).unwrap_err();
     assert!(
-        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        matches!(
+            e,
+            TrainError::Config {
+                field: "gripper_action",
+                ..
+            }
+        ),
         "{e}"
     );
     // A missing dataset names the path.
