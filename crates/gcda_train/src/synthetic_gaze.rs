@@ -40,6 +40,12 @@ pub struct SyntheticGazeConfig {
     pub blob_radius_px: f32,
     /// Distractor blobs (red and blue) per image.
     pub distractors: usize,
+    /// Where the blob may lie: `None`, anywhere in the image; `Some(s)`, within `s` global-image
+    /// pixels of the centre per axis (uniform). A real subtask's target moves little between
+    /// scenes (GraspBanana's grasp point: the constant predictor is ~14 raw px off, ~3.5 px of the
+    /// 128x72 global image), so beating the constant there takes sub-pixel precision, which the
+    /// whole-image benchmark does not ask for.
+    pub spread_px: Option<f32>,
     /// Fixation offset, std per axis as a fraction of the raw width, shared by both eyes
     /// (simulator default 0.01).
     pub fixation_offset_frac: f32,
@@ -64,6 +70,7 @@ impl SyntheticGazeConfig {
             eval_images: 256,
             blob_radius_px: 2.5,
             distractors: 0,
+            spread_px: None,
             fixation_offset_frac: 0.01,
             jitter_frac: 0.003,
             whiten: true,
@@ -153,8 +160,16 @@ fn generate(cfg: &SyntheticGazeConfig, n: usize, rng: &mut ChaCha8Rng) -> Synthe
     };
     for _ in 0..n {
         let disparity = rng.random_range(0.5 * r..2.0 * r + 1.0);
-        let x = rng.random_range(margin + disparity..w as f32 - margin);
-        let y = rng.random_range(margin..h as f32 - margin);
+        let (x, y) = match cfg.spread_px {
+            Some(s) => (
+                (w as f32 + disparity) / 2.0 + rng.random_range(-s..=s),
+                h as f32 / 2.0 + rng.random_range(-s..=s),
+            ),
+            None => (
+                rng.random_range(margin + disparity..w as f32 - margin),
+                rng.random_range(margin..h as f32 - margin),
+            ),
+        };
         let blobs: Vec<([f32; 2], f32, [f32; 3])> = std::iter::once(([x, y], disparity, target))
             .chain((0..cfg.distractors).map(|i| {
                 let d = rng.random_range(0.5 * r..2.0 * r + 1.0);
@@ -459,5 +474,35 @@ mod tests {
                 "{t:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_spread_keeps_the_blob_near_the_centre() {
+        let cfg = SyntheticGazeConfig {
+            spread_px: Some(4.0),
+            ..SyntheticGazeConfig::sim(0)
+        };
+        let [w, h] = cfg.net.image_wh.map(|v| v as f32);
+        let [rw, _] = cfg.net.raw_wh.map(|v| v as f32);
+        let scale = rw / w;
+        let s = generate(&cfg, 200, &mut ChaCha8Rng::seed_from_u64(5));
+        let truths = gazes(&s.truth_px).unwrap();
+        for t in &truths {
+            // The midpoint of the two eyes' blobs is within the spread of the centre.
+            let mx = (t.left_px[0] + t.right_px[0]) / 2.0 / scale;
+            let my = t.left_px[1] / scale;
+            assert!(
+                (mx - w / 2.0).abs() <= 4.0 + 1e-3 && (my - h / 2.0).abs() <= 4.0 + 1e-3,
+                "{t:?}"
+            );
+        }
+        // The constant predictor is now a few pixels off, as on a real subtask, not ~130.
+        let mean = |k: usize| truths.iter().map(|t| t.left_px[k]).sum::<f32>() / truths.len() as f32;
+        let spread = truths
+            .iter()
+            .map(|t| ((t.left_px[0] - mean(0)).powi(2) + (t.left_px[1] - mean(1)).powi(2)).sqrt())
+            .sum::<f32>()
+            / truths.len() as f32;
+        assert!(spread < 4.0 * 1.5 * scale && spread > scale, "{spread}");
     }
 }

@@ -64,6 +64,11 @@ pub enum BenchCommand {
         /// Distractor blobs (red and blue) per image.
         #[arg(long, default_value_t = 0)]
         distractors: usize,
+        /// Keep the blob within this many global-image pixels of the image centre per axis (a
+        /// real subtask's target moves only a few pixels between scenes: GraspBanana's ~3.5);
+        /// unset, anywhere in the image.
+        #[arg(long, value_parser = super::parse_positive_f32)]
+        spread_px: Option<f32>,
         /// Also train with the plain range normalisation of the gaze (range-normalised pixel coordinates, for comparison).
         #[arg(long)]
         compare_pixels: bool,
@@ -100,19 +105,31 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         BenchCommand::GazeSynthetic {
             steps,
             distractors,
+            spread_px,
             compare_pixels,
             lr,
             preset,
             seed,
             out,
-        } => gaze_synthetic(*steps, *distractors, *compare_pixels, *lr, *preset, *seed, out),
+        } => gaze_synthetic(
+            *steps,
+            *distractors,
+            *spread_px,
+            *compare_pixels,
+            *lr,
+            *preset,
+            *seed,
+            out,
+        ),
         BenchCommand::Tolerance(t) => super::tolerance::run(t),
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn gaze_synthetic(
     steps: usize,
     distractors: usize,
+    spread_px: Option<f32>,
     compare_pixels: bool,
     lr: f64,
     preset: NetPresetArg,
@@ -140,6 +157,7 @@ fn gaze_synthetic(
     for (name, whiten) in variants {
         let cfg = SyntheticGazeConfig {
             distractors,
+            spread_px,
             whiten: *whiten,
             learning_rate: lr,
             seed,
@@ -157,14 +175,18 @@ fn gaze_synthetic(
         _ => "sim",
     };
     let mut md = format!(
-        "Gaze predictor (`{}` preset, {}x{} global image of a {}x{} raw image) trained on synthetic images: one yellow blob of radius {} px at a uniformly random position, {distractors} distractor blob(s), the simulator's eye-tracker noise on the label (fixation offset 1 %, jitter 0.3 % of the width per axis). RAdam lr {lr:e}, batch 16. Radial error in raw px, mean over both eyes and {} held-out images. `gcda bench gaze-synthetic --steps {steps} --distractors {distractors} --lr {lr:e}{} --preset {} --seed {seed}`.\n\n| run | steps | train s | mode | mixture mean | heaviest mean | mode vs true centre | floor | constant |\n|---|---|---|---|---|---|---|---|---|\n",
+        "Gaze predictor (`{}` preset, {}x{} global image of a {}x{} raw image) trained on synthetic images: one yellow blob of radius {} px at a uniformly random position {}, {distractors} distractor blob(s), the simulator's eye-tracker noise on the label (fixation offset 1 %, jitter 0.3 % of the width per axis). RAdam lr {lr:e}, batch 16. Radial error in raw px, mean over both eyes and {} held-out images. `gcda bench gaze-synthetic --steps {steps} --distractors {distractors}{} --lr {lr:e}{} --preset {} --seed {seed}`.\n\n| run | steps | train s | mode | mixture mean | heaviest mean | mode vs true centre | floor | constant |\n|---|---|---|---|---|---|---|---|---|\n",
         preset_name,
         base.net.image_wh[0],
         base.net.image_wh[1],
         base.net.raw_wh[0],
         base.net.raw_wh[1],
         base.blob_radius_px,
+        spread_px.map_or("anywhere in the image".to_string(), |s| format!(
+            "within {s} px of the centre per axis"
+        )),
         runs.first().map_or(0, |r| r.1.config.eval_images),
+        spread_px.map_or(String::new(), |s| format!(" --spread-px {s}")),
         if compare_pixels { " --compare-pixels" } else { "" },
         preset_name,
     );

@@ -38,6 +38,11 @@ pub fn parse_positive(s: &str) -> Result<f64, String> {
     }
 }
 
+/// [`parse_positive`] for an `f32` option (`--spread-px`).
+pub fn parse_positive_f32(s: &str) -> Result<f32, String> {
+    parse_positive(s).map(|v| v as f32)
+}
+
 /// Runs one parsed subcommand.
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
