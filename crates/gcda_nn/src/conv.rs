@@ -217,6 +217,18 @@ pub struct KeypointEncoderConfig {
     /// The convolutions (paper: five), each followed by ReLU except the last, whose map feeds the
     /// SpatialSoftmax.
     pub convs: Vec<ConvSpec>,
+    /// The SpatialSoftmax's learned temperature at initialisation (paper-silent; Finn et al. learn
+    /// it from 1, the default and the value of configs without the field). A lower start makes
+    /// the softmax peakier, so the feature points move with image content from the first step:
+    /// on synthetic images whose target moves only a few pixels between scenes the gaze predictor
+    /// leaves its plateau at the constant predictor's error after ~1,000 steps from 0.1, and not
+    /// within 3,000 from 1 (docs/benchmarks.md, "Synthetic blobs").
+    #[serde(default = "one")]
+    pub initial_temperature: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl KeypointEncoderConfig {
@@ -230,6 +242,12 @@ impl KeypointEncoderConfig {
     pub fn validate(&self) -> Result<()> {
         check_size("keypoint_encoder.in_channels", self.in_channels, MAX_WIDTH)?;
         check_size("keypoint_encoder.convs (count)", self.convs.len(), MAX_LAYERS)?;
+        if !(self.initial_temperature.is_finite() && self.initial_temperature > 0.0) {
+            return Err(NnError::Config {
+                field: "keypoint_encoder.initial_temperature".into(),
+                reason: format!("{} (expected a finite number above 0)", self.initial_temperature),
+            });
+        }
         for (i, c) in self.convs.iter().enumerate() {
             check_size(
                 &format!("keypoint_encoder.convs[{i}].channels"),
@@ -268,7 +286,7 @@ impl KeypointEncoderConfig {
         }
         KeypointEncoder {
             convs,
-            spatial_softmax: SpatialSoftmax::new(rng, device),
+            spatial_softmax: SpatialSoftmax::with_temperature(rng, self.initial_temperature, device),
             in_channels: self.in_channels,
         }
     }
@@ -317,5 +335,39 @@ impl KeypointEncoder {
             }
         }
         self.spatial_softmax.forward(xs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn encoder(t: f32) -> KeypointEncoderConfig {
+        KeypointEncoderConfig {
+            in_channels: 6,
+            convs: vec![ConvSpec {
+                channels: 4,
+                kernel: 3,
+                stride: 1,
+            }],
+            initial_temperature: t,
+        }
+    }
+
+    #[test]
+    fn the_initial_temperature_must_be_a_positive_number_and_defaults_to_one() {
+        assert!(encoder(0.1).validate().is_ok());
+        for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+            let e = encoder(bad).validate().unwrap_err().to_string();
+            assert!(e.contains("initial_temperature"), "{e}");
+        }
+        let legacy: KeypointEncoderConfig = serde_json::from_str(
+            r#"{"in_channels": 6, "convs": [{"channels": 4, "kernel": 3, "stride": 1}]}"#,
+        )
+        .unwrap();
+        assert_eq!(legacy.initial_temperature, 1.0);
+        let net = encoder(0.1).init(&mut ParamRng::new(0), &crate::cpu_device());
+        let t = crate::check::to_vec("t", net.spatial_softmax.log_temperature.val()).unwrap()[0];
+        assert!((t - 0.1f32.ln()).abs() < 1e-6, "{t}");
     }
 }

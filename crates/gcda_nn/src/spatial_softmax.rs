@@ -18,9 +18,14 @@ pub struct SpatialSoftmax {
 
 impl SpatialSoftmax {
     /// A SpatialSoftmax with temperature 1.
-    pub fn new(_rng: &mut ParamRng, device: &Device) -> Self {
+    pub fn new(rng: &mut ParamRng, device: &Device) -> Self {
+        Self::with_temperature(rng, 1.0, device)
+    }
+
+    /// A SpatialSoftmax whose learned temperature starts at `temperature` (above 0).
+    pub fn with_temperature(_rng: &mut ParamRng, temperature: f32, device: &Device) -> Self {
         Self {
-            log_temperature: Param::from_tensor(Tensor::zeros([1], device)),
+            log_temperature: Param::from_tensor(Tensor::full([1], temperature.ln(), device)),
         }
     }
 
@@ -99,5 +104,25 @@ mod tests {
         let out = to_vec("ss", ss.forward(Tensor::zeros([2, 3, 4, 6], &device)).unwrap()).unwrap();
         assert_eq!(out.len(), 12);
         assert!(out.iter().all(|v| v.abs() < 1e-5));
+    }
+
+    #[test]
+    fn a_lower_temperature_pulls_the_point_towards_the_strongest_pixel() {
+        let device = crate::cpu_device();
+        // One channel, 1x5: a weak bump at the right end over a flat map.
+        let mut data = vec![0.0f32; 5];
+        data[4] = 1.0;
+        let xs = || Tensor::<4>::from_data(TensorData::new(data.clone(), [1, 1, 1, 5]), &device);
+        let x_at = |t: f32| {
+            let ss = SpatialSoftmax::with_temperature(&mut ParamRng::new(0), t, &device);
+            to_vec("ss", ss.forward(xs()).unwrap()).unwrap()[0]
+        };
+        let (warm, cold) = (x_at(1.0), x_at(0.1));
+        assert!(warm > 0.1 && warm < 0.5, "{warm}");
+        assert!(cold > 0.99, "{cold}");
+        assert_eq!(x_at(1.0), {
+            let ss = SpatialSoftmax::new(&mut ParamRng::new(0), &device);
+            to_vec("ss", ss.forward(xs()).unwrap()).unwrap()[0]
+        });
     }
 }

@@ -292,5 +292,6 @@ pub fn keypoint_encoder(width: usize, keypoints: usize) -> KeypointEncoderConfig
             conv(2 * width, 1),
             conv(keypoints, 1),
         ],
+        initial_temperature: 1.0,
     }
 }

@@ -69,6 +69,10 @@ pub enum BenchCommand {
         /// unset, anywhere in the image.
         #[arg(long, value_parser = super::parse_positive_f32)]
         spread_px: Option<f32>,
+        /// The SpatialSoftmax's temperature at initialisation (above 0; 1 as `gcda train`
+        /// starts it).
+        #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive_f32)]
+        initial_temperature: f32,
         /// Also train with the plain range normalisation of the gaze (range-normalised pixel coordinates, for comparison).
         #[arg(long)]
         compare_pixels: bool,
@@ -106,6 +110,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             steps,
             distractors,
             spread_px,
+            initial_temperature,
             compare_pixels,
             lr,
             preset,
@@ -115,6 +120,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             *steps,
             *distractors,
             *spread_px,
+            *initial_temperature,
             *compare_pixels,
             *lr,
             *preset,
@@ -130,6 +136,7 @@ fn gaze_synthetic(
     steps: usize,
     distractors: usize,
     spread_px: Option<f32>,
+    initial_temperature: f32,
     compare_pixels: bool,
     lr: f64,
     preset: NetPresetArg,
@@ -154,6 +161,8 @@ fn gaze_synthetic(
         NetPresetArg::Tiny => SyntheticGazeConfig::tiny(steps),
         NetPresetArg::Paper => anyhow::bail!("--preset paper: the synthetic benchmark runs at sim or tiny"),
     };
+    let mut base = base;
+    base.net.encoder.initial_temperature = initial_temperature;
     for (name, whiten) in variants {
         let cfg = SyntheticGazeConfig {
             distractors,
@@ -186,7 +195,12 @@ fn gaze_synthetic(
             "within {s} px of the centre per axis"
         )),
         runs.first().map_or(0, |r| r.1.config.eval_images),
-        spread_px.map_or(String::new(), |s| format!(" --spread-px {s}")),
+        spread_px.map_or(String::new(), |s| format!(" --spread-px {s}"))
+            + &if initial_temperature == 1.0 {
+                String::new()
+            } else {
+                format!(" --initial-temperature {initial_temperature}")
+            },
         if compare_pixels { " --compare-pixels" } else { "" },
         preset_name,
     );
