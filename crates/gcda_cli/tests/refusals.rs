@@ -77,6 +77,10 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--close-at", "must lie in (0, 1]"],
         ),
         (
+            [&run[..], &["--atc-frames", "0"]].concat(),
+            &["--atc-frames", "at least 1"],
+        ),
+        (
             [&run[..], &["--close-at", "NaN"]].concat(),
             &["--close-at", "must lie in (0, 1]"],
         ),

@@ -75,6 +75,16 @@ pub struct ControllerConfig {
     /// commands more than 0.5 before it closes.
     #[serde(default)]
     pub close_at: Option<f32>,
+    /// Consecutive ATC outputs that switch the action type (default 1, the paper: the first
+    /// differing output switches and latches; see [`ActionTypeLatch::with_frames`]). With this
+    /// camera the in-fovea label can read "local" from the first frames, and GraspNeck's ATC
+    /// switches at tick 1-4, so the local network flies almost the whole approach.
+    #[serde(default = "one_frame")]
+    pub atc_frames: usize,
+}
+
+fn one_frame() -> usize {
+    1
 }
 
 /// What the arm that a subtask does not name as effective does while the subtask runs.
@@ -136,6 +146,7 @@ impl ControllerConfig {
             lifted_m: default_lifted_m(),
             idle_arm: IdleArm::default(),
             close_at: None,
+            atc_frames: 1,
         }
     }
 }
@@ -247,7 +258,7 @@ impl SubtaskController {
             spec,
             config,
             filter: SafetyFilter::new(config.safety),
-            latch: ActionTypeLatch::new(&spec),
+            latch: ActionTypeLatch::with_frames(&spec, config.atc_frames),
             plan: VecDeque::new(),
             plan_type: None,
             goal: None,

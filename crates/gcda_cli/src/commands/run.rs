@@ -84,7 +84,7 @@ pub struct RunArgs {
 
 /// Switches of the controller that departs from the networks' raw output (`gcda run`, `gcda
 /// serve`); the defaults are the paper's.
-#[derive(Debug, Clone, Copy, Default, Args)]
+#[derive(Debug, Clone, Copy, Args)]
 pub struct ControllerArgs {
     /// What the arm that the subtask's Table I row does not name as effective does: `follow`
     /// executes the networks' output for both arms (the paper), `hold` keeps it where the subtask
@@ -96,6 +96,10 @@ pub struct ControllerArgs {
     /// networks give it (the paper).
     #[arg(long, value_parser = parse_close_at)]
     pub close_at: Option<f32>,
+    /// Consecutive ATC outputs that switch global <-> local (`gcda_runtime::ActionTypeLatch`).
+    /// Default 1: the first differing output switches and latches (the paper).
+    #[arg(long, default_value_t = 1, value_parser = super::parse_count)]
+    pub atc_frames: usize,
 }
 
 fn parse_close_at(s: &str) -> Result<f32, String> {
@@ -107,12 +111,24 @@ fn parse_close_at(s: &str) -> Result<f32, String> {
     }
 }
 
+impl Default for ControllerArgs {
+    /// The paper's controller.
+    fn default() -> Self {
+        Self {
+            idle_arm: IdleArm::default(),
+            close_at: None,
+            atc_frames: 1,
+        }
+    }
+}
+
 impl ControllerArgs {
     /// The controller configuration at `preset` with these switches.
     pub fn config(&self, preset: VisionPreset) -> ControllerConfig {
         ControllerConfig {
             idle_arm: self.idle_arm,
             close_at: self.close_at,
+            atc_frames: self.atc_frames,
             ..ControllerConfig::for_preset(preset)
         }
     }
