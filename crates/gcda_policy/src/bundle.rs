@@ -66,10 +66,6 @@ pub enum GripperAction {
     Absolute,
 }
 
-/// Positions of the two gripper values in the 14-d action and in the 20-d state.
-const GRIPPER_IN_ACTION: [usize; 2] = [6, 13];
-const GRIPPER_IN_STATE: [usize; 2] = [9, 19];
-
 impl GripperAction {
     fn is_delta(&self) -> bool {
         *self == GripperAction::Delta
@@ -77,25 +73,26 @@ impl GripperAction {
 
     /// The raw target of action `action` (14-d) taken from state `state` (20-d).
     pub fn encode(&self, state: &[f32], action: &[f32]) -> Vec<f32> {
-        let mut out = action.to_vec();
-        if *self == GripperAction::Absolute {
-            for (a, s) in GRIPPER_IN_ACTION.into_iter().zip(GRIPPER_IN_STATE) {
-                if let (Some(o), Some(g)) = (out.get_mut(a), state.get(s)) {
-                    *o += g;
-                }
-            }
-        }
-        out
+        self.shift_grippers(state, action, 1.0)
     }
 
     /// The action (14-d, deltas) of raw target `target` predicted at state `state`: the inverse
     /// of [`GripperAction::encode`].
     pub fn decode(&self, state: &[f32], target: &[f32]) -> Vec<f32> {
-        let mut out = target.to_vec();
+        self.shift_grippers(state, target, -1.0)
+    }
+
+    /// `xs` with `sign` times each arm's gripper command in `state` added to that arm's gripper
+    /// value (the last of each arm's action block; the last of each arm's state block), where
+    /// the form is absolute; `xs` unchanged for deltas.
+    fn shift_grippers(&self, state: &[f32], xs: &[f32], sign: f32) -> Vec<f32> {
+        use gcda_types::{ArmAction, ArmState};
+        let mut out = xs.to_vec();
         if *self == GripperAction::Absolute {
-            for (a, s) in GRIPPER_IN_ACTION.into_iter().zip(GRIPPER_IN_STATE) {
+            for arm in 1..=2 {
+                let (a, s) = (arm * ArmAction::DIM - 1, arm * ArmState::DIM - 1);
                 if let (Some(o), Some(g)) = (out.get_mut(a), state.get(s)) {
-                    *o -= g;
+                    *o += sign * g;
                 }
             }
         }

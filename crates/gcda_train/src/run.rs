@@ -268,6 +268,13 @@ pub struct TrainOptions {
     pub augment: AugmentConfig,
 }
 
+impl TrainOptions {
+    /// Whether network `kind` is among those [`TrainOptions::only`] asks for (all when unset).
+    pub fn trains(&self, kind: NetworkKind) -> bool {
+        self.only.as_ref().is_none_or(|o| o.contains(&kind))
+    }
+}
+
 /// The training configuration recorded in the run manifest (a resume must match it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -492,8 +499,7 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ));
         }
     }
-    let trained = |k: NetworkKind| opts.only.as_ref().is_none_or(|o| o.contains(&k));
-    if !opts.augment.erase_gaze && !trained(NetworkKind::Gaze) {
+    if !opts.augment.erase_gaze && !opts.trains(NetworkKind::Gaze) {
         return Err(config_error(
             "augment.erase_gaze",
             "the gaze predictor is not trained here (--only), so its erasing cannot be switched off".into(),
@@ -501,8 +507,9 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
     }
     if opts.gripper_action != GripperAction::Delta {
         let sw = opts.method.switches();
-        let acts = (spec.has_local() && sw.local_kind == ActionKind::Reactive && trained(NetworkKind::Local))
-            || (sw.global_kind == ActionKind::Reactive && trained(NetworkKind::Global));
+        let acts =
+            (spec.has_local() && sw.local_kind == ActionKind::Reactive && opts.trains(NetworkKind::Local))
+                || (sw.global_kind == ActionKind::Reactive && opts.trains(NetworkKind::Global));
         if !acts {
             return Err(config_error(
                 "gripper_action",
@@ -556,7 +563,6 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     let adopt = opts.preset == Preset::Tiny;
     let augment = opts.augment;
 
-    let want = |k: NetworkKind| opts.only.as_ref().is_none_or(|o| o.contains(&k));
     let cases: Vec<HardToReachCase> = {
         let mut c: Vec<_> = data.episodes.iter().map(|e| e.case).collect();
         c.sort_by_key(|c| c.index());
@@ -587,7 +593,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
 
     let mut planned: Vec<Planned> = vec![];
     let mut nsc_next: Option<Arc<SubtaskData>> = None;
-    if want(NetworkKind::Gaze) {
+    if opts.trains(NetworkKind::Gaze) {
         let mut cfg = match opts.preset {
             Preset::Paper => GazePredictorConfig::paper(),
             Preset::Sim => GazePredictorConfig::sim(),
@@ -616,7 +622,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             Preset::Tiny => ConvClassifierConfig::tiny(n),
         }
     };
-    if spec.needs_atc && want(NetworkKind::Atc) {
+    if spec.needs_atc && opts.trains(NetworkKind::Atc) {
         let mut cfg = classifier(2);
         cfg.fovea_wh = check_wh("ATC fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Atc);
@@ -636,7 +642,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             max_len: 1,
         });
     }
-    if spec.needs_nsc && want(NetworkKind::Nsc) {
+    if spec.needs_nsc && opts.trains(NetworkKind::Nsc) {
         let next_root = opts.next_data.as_ref().ok_or_else(|| {
             config_error(
                 "next_data",
@@ -694,7 +700,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         });
         nsc_next = Some(next);
     }
-    if per_case && want(NetworkKind::Case) {
+    if per_case && opts.trains(NetworkKind::Case) {
         let mut cfg = classifier(3);
         cfg.fovea_wh = check_wh("case classifier fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Case);
@@ -710,7 +716,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             max_len: 1,
         });
     }
-    if want(NetworkKind::Global) {
+    if opts.trains(NetworkKind::Global) {
         let mut cfg = opts.method.global_config(opts.preset);
         let image = match cfg.vision {
             gcda_policy::common::VisionConfig::Global(_) => ImageSource::Global,
@@ -740,7 +746,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             max_len,
         });
     }
-    if spec.has_local() && want(NetworkKind::Local) {
+    if spec.has_local() && opts.trains(NetworkKind::Local) {
         let groups: Vec<(String, Option<HardToReachCase>)> = if per_case {
             cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
         } else {
