@@ -130,14 +130,14 @@ pub fn load_weights<M: Module>(mut module: M, weights: &Path) -> Result<M> {
     Ok(module)
 }
 
-/// The path (checkpoint key) of the first float parameter of `module` that holds a NaN or an
-/// infinity.
-pub fn first_non_finite<M: Module>(module: &M) -> Option<String> {
-    struct Finite {
+/// Calls `f(path, param)` for every float parameter of `module`, `path` being its checkpoint key
+/// (the module names from the root, joined by dots), with the parameter flattened to one axis.
+fn for_each_float<M: Module>(module: &M, f: impl FnMut(&str, &[usize], Tensor<1>)) {
+    struct Floats<F> {
         path: Vec<String>,
-        bad: Option<String>,
+        f: F,
     }
-    impl ModuleVisitor for Finite {
+    impl<F: FnMut(&str, &[usize], Tensor<1>)> ModuleVisitor for Floats<F> {
         fn enter_module(&mut self, name: &str, _container_type: &str) {
             self.path.push(name.to_string());
         }
@@ -145,50 +145,41 @@ pub fn first_non_finite<M: Module>(module: &M) -> Option<String> {
             self.path.pop();
         }
         fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            if self.bad.is_some() {
-                return;
-            }
-            let finite = param
-                .val()
-                .into_data()
-                .try_to_vec::<f32>()
-                .is_ok_and(|v| v.iter().all(|x| x.is_finite()));
-            if !finite {
-                self.bad = Some(self.path.join("."));
-            }
+            let t = param.val();
+            let dims = t.dims();
+            let n = dims.iter().product::<usize>();
+            (self.f)(&self.path.join("."), &dims, t.reshape([n]));
         }
     }
-    let mut v = Finite {
-        path: vec![],
-        bad: None,
-    };
-    module.visit(&mut v);
-    v.bad
+    module.visit(&mut Floats { path: vec![], f });
+}
+
+/// The path (checkpoint key) of the first float parameter of `module` that holds a NaN or an
+/// infinity.
+pub fn first_non_finite<M: Module>(module: &M) -> Option<String> {
+    let mut bad = None;
+    for_each_float(module, |path, _, values| {
+        if bad.is_some() {
+            return;
+        }
+        let finite = values
+            .into_data()
+            .try_to_vec::<f32>()
+            .is_ok_and(|v| v.iter().all(|x| x.is_finite()));
+        if !finite {
+            bad = Some(path.to_string());
+        }
+    });
+    bad
 }
 
 /// Every float parameter of `module` by its path (the checkpoint key) with its shape.
 pub fn param_shapes<M: Module>(module: &M) -> BTreeMap<String, Vec<usize>> {
-    struct Shapes {
-        path: Vec<String>,
-        out: BTreeMap<String, Vec<usize>>,
-    }
-    impl ModuleVisitor for Shapes {
-        fn enter_module(&mut self, name: &str, _container_type: &str) {
-            self.path.push(name.to_string());
-        }
-        fn exit_module(&mut self, _name: &str, _container_type: &str) {
-            self.path.pop();
-        }
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            self.out.insert(self.path.join("."), param.val().dims().to_vec());
-        }
-    }
-    let mut v = Shapes {
-        path: vec![],
-        out: BTreeMap::new(),
-    };
-    module.visit(&mut v);
-    v.out
+    let mut out = BTreeMap::new();
+    for_each_float(module, |path, dims, _| {
+        out.insert(path.to_string(), dims.to_vec());
+    });
+    out
 }
 
 /// Gives every float parameter of `module` an id derived from `salt` and its path (FNV-1a), instead
