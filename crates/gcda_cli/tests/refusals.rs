@@ -43,6 +43,19 @@ fn options_that_cannot_mean_anything_are_refused() {
         "run",
     ];
     let run = ["run", "--task", "pick-coin", "--models", "run", "--sim"];
+    let banana_train = |subtask| {
+        [
+            "train",
+            "--data",
+            "data",
+            "--task",
+            "banana",
+            "--subtask",
+            subtask,
+            "--out",
+            "run",
+        ]
+    };
     let cases: Vec<(Vec<&str>, &[&str])> = vec![
         (
             [&collect[..], &["--episodes", "0"]].concat(),
@@ -110,19 +123,11 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["gripper_action", "no network trained here predicts actions"],
         ),
         (
-            vec![
-                "train",
-                "--data",
-                "data",
-                "--task",
-                "banana",
-                "--subtask",
-                "grasp-banana",
-                "--out",
-                "run",
-                "--gripper-action",
-                "absolute",
-            ],
+            [
+                &banana_train("grasp-banana")[..],
+                &["--gripper-action", "absolute"],
+            ]
+            .concat(),
             &["gripper_action", "`grasp-banana` with method `gc-da`"],
         ),
         (
@@ -131,19 +136,7 @@ fn options_that_cannot_mean_anything_are_refused() {
         ),
         // A --next-data path that does not exist, for a subtask that needs one.
         (
-            vec![
-                "train",
-                "--data",
-                "data",
-                "--task",
-                "banana",
-                "--subtask",
-                "reach-right",
-                "--out",
-                "run",
-                "--next-data",
-                "no-such-dir",
-            ],
+            [&banana_train("reach-right")[..], &["--next-data", "no-such-dir"]].concat(),
             &["no-such-dir", "no such dataset directory"],
         ),
     ];

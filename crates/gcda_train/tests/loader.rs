@@ -31,6 +31,18 @@ fn collect(dir: &Path, margin: u32) -> PathBuf {
     path
 }
 
+/// Every frame of `data` with an action after it (`t < T`), as loader items of source 0.
+fn acting_items(data: &SubtaskData) -> Vec<Item> {
+    (0..data.samples.len())
+        .filter(|&i| data.remaining(i) > 0)
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect()
+}
+
 fn spec(data: &Arc<SubtaskData>, augment: AugmentConfig) -> LoaderSpec {
     LoaderSpec {
         sources: vec![Arc::clone(data)],
@@ -92,14 +104,7 @@ fn goal_relative_trajectory_targets_decode_to_the_demonstrated_states_against_th
         goal_relative_trajectory: false,
         ..relative.clone()
     };
-    let items: Vec<Item> = (0..data.samples.len())
-        .filter(|&i| data.remaining(i) > 0)
-        .map(|index| Item {
-            source: 0,
-            index,
-            label: 0,
-        })
-        .collect();
+    let items = acting_items(&data);
     let (rel, abs) = (
         relative.build(&items, None).unwrap(),
         absolute.build(&items, None).unwrap(),
@@ -235,14 +240,7 @@ fn an_absolute_gripper_target_is_the_next_command_of_the_demonstration() {
     let mut spec = spec(&data, AugmentConfig::none());
     spec.norms = Arc::new(fit(GripperAction::Absolute));
     assert_eq!(spec.norms.gripper_action, GripperAction::Absolute);
-    let items: Vec<Item> = (0..data.samples.len())
-        .filter(|&i| data.remaining(i) > 0)
-        .map(|index| Item {
-            source: 0,
-            index,
-            label: 0,
-        })
-        .collect();
+    let items = acting_items(&data);
     let b = spec.build(&items, None).unwrap();
     let mut closing = 0;
     for (row, it) in items.iter().enumerate() {
