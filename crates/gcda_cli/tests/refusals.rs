@@ -134,6 +134,10 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--only", "local", "--erase-gaze", "false"]].concat(),
             &["erase_gaze", "not trained here"],
         ),
+        (
+            [&train[..], &["--only", "local", "--gaze-shift-px", "8"]].concat(),
+            &["gaze_shift_px", "not trained here"],
+        ),
         // A --next-data path that does not exist, for a subtask that needs one.
         (
             [&banana_train("reach-right")[..], &["--next-data", "no-such-dir"]].concat(),

@@ -52,6 +52,18 @@ pub struct AugmentConfig {
     /// before it existed.
     #[serde(default = "yes")]
     pub erase_gaze: bool,
+    /// Translation of the gaze predictor's global image, most global-image pixels per axis: both
+    /// eyes move by the same whole number of pixels drawn uniformly from `[-m, m]` per axis, the
+    /// edge pixels repeated into the uncovered border, and the recorded gaze moves with the image
+    /// (scaled to raw pixels). Paper-silent, our addition. A subtask's gaze target moves only a
+    /// few pixels between scenes (GraspBanana's ~3.5 of the 128-pixel width), and a SpatialSoftmax
+    /// network learns to localize a target that barely moves far more slowly than one that moves
+    /// across the image (`gcda bench gaze-synthetic --spread-px`, docs/benchmarks.md): a
+    /// translated image makes the target move. Only the gaze predictor: the other networks'
+    /// targets are robot states, which a translated image does not move. 0 (off) in manifests
+    /// written before it existed.
+    #[serde(default)]
+    pub gaze_shift_px: u32,
 }
 
 fn yes() -> bool {
@@ -70,6 +82,7 @@ impl Default for AugmentConfig {
             erase_aspect: [0.3, 3.3],
             crop_shift_px: 8.0,
             erase_gaze: true,
+            gaze_shift_px: 0,
         }
     }
 }
@@ -87,19 +100,23 @@ impl AugmentConfig {
             erase_aspect: [1.0, 1.0],
             crop_shift_px: 0.0,
             erase_gaze: false,
+            gaze_shift_px: 0,
         }
     }
 
     /// The augmentation of network `gaze` (true: the gaze predictor): without erasing where
-    /// [`AugmentConfig::erase_gaze`] is off.
+    /// [`AugmentConfig::erase_gaze`] is off; the translation
+    /// ([`AugmentConfig::gaze_shift_px`]) for the gaze predictor only.
     pub fn for_network(&self, gaze: bool) -> Self {
-        if gaze && !self.erase_gaze {
-            Self {
-                erase_prob: 0.0,
+        if !gaze {
+            return Self {
+                gaze_shift_px: 0,
                 ..*self
-            }
-        } else {
-            *self
+            };
+        }
+        Self {
+            erase_prob: if self.erase_gaze { self.erase_prob } else { 0.0 },
+            ..*self
         }
     }
 }
@@ -117,6 +134,68 @@ pub fn crop_shift(std_px: f32, margin: usize, seed: u64) -> [i64; 2] {
     let m = margin as f32;
     let mut draw = || normal.sample(&mut rng).round().clamp(-m, m) as i64;
     [draw(), draw()]
+}
+
+/// The global-image translation `[dx, dy]` (global-image pixels, each within `±max_px`) of the
+/// sample with augmentation seed `seed`: uniform per axis.
+pub fn gaze_shift(max_px: u32, seed: u64) -> [i64; 2] {
+    if max_px == 0 {
+        return [0, 0];
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5a17_9e3b_04c2_d6f1);
+    let m = i64::from(max_px);
+    [rng.random_range(-m..=m), rng.random_range(-m..=m)]
+}
+
+/// The recorded gaze `[x_l, y_l, x_r, y_r]` (raw pixels) of a global image translated by
+/// `[sx, sy]` global-image pixels, `raw_per_global` raw pixels per global pixel and axis.
+pub fn shift_gaze(gaze: [f32; 4], [sx, sy]: [i64; 2], raw_per_global: [f32; 2]) -> [f32; 4] {
+    let (fx, fy) = (sx as f32 * raw_per_global[0], sy as f32 * raw_per_global[1]);
+    [gaze[0] + fx, gaze[1] + fy, gaze[2] + fx, gaze[3] + fy]
+}
+
+/// `gazes` as training with a translation of up to `max_px` presents them: each moved by its own
+/// draw of [`gaze_shift`] (seeded from `seed` and its index). Unchanged for `max_px` 0.
+pub fn translated_gazes(
+    gazes: &[[f32; 4]],
+    max_px: u32,
+    raw_per_global: [f32; 2],
+    seed: u64,
+) -> Vec<[f32; 4]> {
+    gazes
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            shift_gaze(
+                *g,
+                gaze_shift(max_px, sample_seed(seed, u64::MAX, i as u64)),
+                raw_per_global,
+            )
+        })
+        .collect()
+}
+
+/// `img` moved by `[dx, dy]` pixels (content at `(x, y)` lands at `(x + dx, y + dy)`), the edge
+/// pixels repeated into the uncovered border.
+pub fn translate(img: &RgbImage, [dx, dy]: [i64; 2]) -> RgbImage {
+    let (w, h) = (i64::from(img.width), i64::from(img.height));
+    if w == 0 || h == 0 || (dx == 0 && dy == 0) {
+        return img.clone();
+    }
+    let mut data = Vec::with_capacity(img.data.len());
+    for y in 0..h {
+        let sy = (y - dy).clamp(0, h - 1);
+        for x in 0..w {
+            let sx = (x - dx).clamp(0, w - 1);
+            let at = ((sy * w + sx) * 3) as usize;
+            data.extend_from_slice(&img.data[at..at + 3]);
+        }
+    }
+    RgbImage {
+        width: img.width,
+        height: img.height,
+        data,
+    }
 }
 
 /// The per-sample seed: a SplitMix64 mix of the run seed, the epoch and the sample index.
@@ -265,6 +344,30 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, scene());
+    }
+
+    #[test]
+    fn translated_gazes_move_both_eyes_alike_by_whole_global_pixels() {
+        let gazes: Vec<[f32; 4]> = (0..200)
+            .map(|i| [100.0 + i as f32, 50.0, 90.0 + i as f32, 50.5])
+            .collect();
+        assert_eq!(translated_gazes(&gazes, 0, [4.0, 4.0], 7), gazes);
+        let moved = translated_gazes(&gazes, 5, [4.0, 4.0], 7);
+        let mut any = false;
+        for (g, m) in gazes.iter().zip(&moved) {
+            let (dx, dy) = (m[0] - g[0], m[1] - g[1]);
+            assert_eq!((m[2] - g[2], m[3] - g[3]), (dx, dy), "{g:?} -> {m:?}");
+            for d in [dx, dy] {
+                assert!(d.abs() <= 20.0 && (d / 4.0).fract() == 0.0, "{d}");
+            }
+            any |= dx != 0.0 || dy != 0.0;
+        }
+        assert!(any);
+        assert_eq!(
+            moved,
+            translated_gazes(&gazes, 5, [4.0, 4.0], 7),
+            "not deterministic"
+        );
     }
 
     #[test]

@@ -7,7 +7,9 @@
 //! order and every augmentation draw derive from `(run seed, network, epoch, sample)`, so a run
 //! resumed at epoch `k` sees exactly the batches an uninterrupted run sees.
 
-use crate::augment::{AugmentConfig, augment_stereo, crop_shift, sample_seed};
+use crate::augment::{
+    AugmentConfig, augment_stereo, crop_shift, gaze_shift, sample_seed, shift_gaze, translate,
+};
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -433,12 +435,22 @@ impl LoaderSpec {
                 seed.map(|(run, epoch)| sample_seed(run, epoch, (it.source as u64) << 32 | it.index as u64));
             // The crop inside the stored window: its centre, moved by the crop shift in training.
             let [dx, dy] = aug_seed.map_or([0, 0], |sd| crop_shift(self.augment.crop_shift_px, margin, sd));
+            // The global image translated (gaze predictor only): the recorded gaze moves with it.
+            let [sx, sy] = match (self.image, aug_seed) {
+                (ImageSource::Global, Some(sd)) => gaze_shift(self.augment.gaze_shift_px, sd),
+                _ => [0, 0],
+            };
             let view = if margin > 0 {
                 let (x0, y0) = ((margin as i64 + dx) as u32, (margin as i64 + dy) as u32);
                 let (w, h) = (image_wh[0] as u32, image_wh[1] as u32);
                 Cow::Owned(StereoImage {
                     left: img.left.crop(x0, y0, w, h),
                     right: img.right.crop(x0, y0, w, h),
+                })
+            } else if sx != 0 || sy != 0 {
+                Cow::Owned(StereoImage {
+                    left: translate(&img.left, [sx, sy]),
+                    right: translate(&img.right, [sx, sy]),
                 })
             } else {
                 Cow::Borrowed(img)
@@ -452,11 +464,10 @@ impl LoaderSpec {
                 None => push_image(&mut out.image, &view),
             }
             // The gaze input follows the crop: a crop moved by (dx, dy) is the one a gaze that far
-            // from the recorded one would have taken.
-            let gaze: [f32; 4] = {
-                let (fx, fy) = (dx as f32, dy as f32);
-                [s.gaze[0] + fx, s.gaze[1] + fy, s.gaze[2] + fx, s.gaze[3] + fy]
-            };
+            // from the recorded one would have taken. The gaze label follows a translated global
+            // image, in raw pixels.
+            let raw_per_global = [0, 1].map(|k| data.raw_wh[k] as f32 / image_wh[k] as f32);
+            let gaze = shift_gaze(shift_gaze(s.gaze, [dx, dy], [1.0, 1.0]), [sx, sy], raw_per_global);
             out.state.extend(norm(&n.state, &s.state)?);
             out.gaze_px.extend_from_slice(&gaze);
             out.gaze.extend(norm(&n.gaze, &gaze)?);

@@ -184,6 +184,17 @@ impl GazeJob {
         };
         Self { cfg, mean_gaze_px }
     }
+
+    /// Refits the whitening on `gazes`: the labels as training presents them, where that differs
+    /// from the recorded ones (a translated global image moves its label, and a whitening fitted
+    /// on the untranslated labels would put the translated ones many standard deviations out).
+    /// The constant predictor stays the recorded labels' mean.
+    pub fn whiten_on(mut self, gazes: &[[f32; 4]]) -> Self {
+        if self.cfg.whitening.is_some() {
+            self.cfg.whitening = GazeWhitening::fit(gazes).or(self.cfg.whitening);
+        }
+        self
+    }
 }
 
 /// Mean of both eyes' radial errors, raw pixels, of `pred` against the row `target`

@@ -13,7 +13,7 @@
 //! 1 = local), the gaze predictor on every frame, the case classifier on every frame labelled with
 //! its episode's case, the NSC on every frame of both subtasks (0 = this subtask, 1 = next).
 
-use crate::augment::AugmentConfig;
+use crate::augment::{AugmentConfig, translated_gazes};
 use crate::batch::{
     GoalStatistics, GripperAction, ImageSource, Item, LoaderSpec, TrajectoryStatistics, fit_normalizers,
 };
@@ -444,7 +444,7 @@ fn has_network(subtask: SubtaskId, kind: NetworkKind) -> bool {
 /// first): a subtask of another task or without networks, `--only` naming a network the subtask
 /// does not have, `next_data` for a subtask without a next-step classifier or at a path that is
 /// not a directory, an absolute gripper target where no trained network predicts actions, the gaze
-/// predictor's erasing switched off where it is not trained, and an
+/// predictor's erasing switched off or its translation switched on where it is not trained, and an
 /// `out` that [`RunDir::check_new`] refuses (unless resuming).
 pub fn check_options(opts: &TrainOptions) -> Result<()> {
     let spec = opts.subtask.spec();
@@ -503,6 +503,12 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
         return Err(config_error(
             "augment.erase_gaze",
             "the gaze predictor is not trained here (--only), so its erasing cannot be switched off".into(),
+        ));
+    }
+    if opts.augment.gaze_shift_px > 0 && !opts.trains(NetworkKind::Gaze) {
+        return Err(config_error(
+            "augment.gaze_shift_px",
+            "the gaze predictor is not trained here (--only), so its image cannot be translated".into(),
         ));
     }
     if opts.gripper_action != GripperAction::Delta {
@@ -608,7 +614,12 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
             name: "gaze".into(),
             kind: NetworkKind::Gaze,
             role: Role::Gaze,
-            plan: Plan::Gaze(GazeJob::new(cfg, &gazes, true)),
+            plan: Plan::Gaze(GazeJob::new(cfg, &gazes, true).whiten_on(&translated_gazes(
+                &gazes,
+                augment.gaze_shift_px,
+                [0, 1].map(|k| data.raw_wh[k] as f32 / data.global_wh[k] as f32),
+                opts.seed,
+            ))),
             image: ImageSource::Global,
             train,
             val,
@@ -815,6 +826,27 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         ));
     }
     planned.sort_by_key(|p| NetworkKind::ALL.iter().position(|k| *k == p.kind));
+    let half = data.global_wh[0].min(data.global_wh[1]) / 2;
+    if augment.gaze_shift_px as usize >= half && opts.trains(NetworkKind::Gaze) {
+        return Err(config_error(
+            "augment.gaze_shift_px",
+            format!(
+                "{} px would move the {}x{} global image by half its height or more (expected under {half})",
+                augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
+            ),
+        ));
+    }
+    if augment.crop_shift_px > 0.0
+        && data.fovea_margin == 0
+        && planned.iter().any(|p| p.image == ImageSource::Fovea)
+    {
+        tracing::warn!(
+            data = %opts.data.display(),
+            crop_shift_px = augment.crop_shift_px,
+            "the crop-position shift has no effect: the dataset records no fovea margin around its crops \
+             (collect with `gcda sim collect --fovea-margin M`), so every crop stays at the recorded gaze"
+        );
+    }
 
     let config = TrainConfig {
         task: opts.task.name().into(),

@@ -46,6 +46,10 @@ pub struct SyntheticGazeConfig {
     /// 128x72 global image), so beating the constant there takes sub-pixel precision, which the
     /// whole-image benchmark does not ask for.
     pub spread_px: Option<f32>,
+    /// Training images translated by up to this many global-image pixels per axis (uniform,
+    /// whole pixels), their labels with them: what `gcda train --gaze-shift-px` does to real
+    /// global images (`AugmentConfig::gaze_shift_px`). Evaluation images are not translated.
+    pub train_shift_px: u32,
     /// Fixation offset, std per axis as a fraction of the raw width, shared by both eyes
     /// (simulator default 0.01).
     pub fixation_offset_frac: f32,
@@ -71,6 +75,7 @@ impl SyntheticGazeConfig {
             blob_radius_px: 2.5,
             distractors: 0,
             spread_px: None,
+            train_shift_px: 0,
             fixation_offset_frac: 0.01,
             jitter_frac: 0.003,
             whiten: true,
@@ -144,7 +149,8 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f32) -> f32 {
         .unwrap_or(0.0)
 }
 
-fn generate(cfg: &SyntheticGazeConfig, n: usize, rng: &mut ChaCha8Rng) -> Synthetic {
+/// `n` images and labels; `shift` translates each (see [`SyntheticGazeConfig::train_shift_px`]).
+fn generate(cfg: &SyntheticGazeConfig, n: usize, shift: u32, rng: &mut ChaCha8Rng) -> Synthetic {
     let [w, h] = cfg.net.image_wh;
     let [rw, rh] = cfg.net.raw_wh.map(|v| v as f32);
     let (sx, sy) = (rw / w as f32, rh / h as f32);
@@ -169,6 +175,16 @@ fn generate(cfg: &SyntheticGazeConfig, n: usize, rng: &mut ChaCha8Rng) -> Synthe
                 rng.random_range(margin + disparity..w as f32 - margin),
                 rng.random_range(margin..h as f32 - margin),
             ),
+        };
+        // A translation of the whole image: on a uniform table, the blob moved by whole pixels.
+        let (x, y) = if shift > 0 {
+            let m = shift as i32;
+            (
+                (x + rng.random_range(-m..=m) as f32).clamp(margin + disparity, w as f32 - margin),
+                (y + rng.random_range(-m..=m) as f32).clamp(margin, h as f32 - margin),
+            )
+        } else {
+            (x, y)
         };
         let blobs: Vec<([f32; 2], f32, [f32; 3])> = std::iter::once(([x, y], disparity, target))
             .chain((0..cfg.distractors).map(|i| {
@@ -273,16 +289,32 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     let val = generate(
         cfg,
         cfg.eval_images,
+        0,
         &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
     );
     // Whitening and the constant predictor come from a training-distribution sample, as
     // `gcda train` fits them on the training split.
-    let fit = generate(cfg, 2000, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xf17));
+    let fit = generate(cfg, 2000, 0, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xf17));
     let fit_gazes: Vec<[f32; 4]> = fit.gaze_px.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
     let mut net = cfg.net.clone();
     net.seed = cfg.seed;
     net.optim.learning_rate = cfg.learning_rate;
-    let job = GazeJob::new(net, &fit_gazes, cfg.whiten);
+    // The whitening of the labels as training presents them (translated), as `gcda train` does.
+    let mut job = GazeJob::new(net, &fit_gazes, cfg.whiten);
+    if cfg.train_shift_px > 0 {
+        let shifted = generate(
+            cfg,
+            2000,
+            cfg.train_shift_px,
+            &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xf18),
+        );
+        let shifted: Vec<[f32; 4]> = shifted
+            .gaze_px
+            .chunks(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect();
+        job = job.whiten_on(&shifted);
+    }
     if cfg.whiten && job.cfg.whitening.is_none() {
         return Err(TrainError::Config {
             field: "synthetic gaze",
@@ -323,7 +355,7 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     let mut train_seconds = 0.0;
     for step in 1..=cfg.steps {
         let started = std::time::Instant::now();
-        let data = generate(cfg, optim.batch_size, &mut rng);
+        let data = generate(cfg, optim.batch_size, cfg.train_shift_px, &mut rng);
         let loss = job.loss(&model, &batch(cfg, data).0, &device)?;
         let value = crate::fit::loss_value(&loss.total)?;
         if !value.is_finite() {
@@ -462,7 +494,7 @@ mod tests {
     #[test]
     fn labels_carry_the_tracker_noise_and_the_floor_is_its_size() {
         let cfg = SyntheticGazeConfig::sim(0);
-        let s = generate(&cfg, 400, &mut ChaCha8Rng::seed_from_u64(3));
+        let s = generate(&cfg, 400, 0, &mut ChaCha8Rng::seed_from_u64(3));
         let truths = gazes(&s.truth_px).unwrap();
         let floor = mean_error(&truths, &s.gaze_px).unwrap();
         // Offset 5.1 px + jitter 1.5 px per axis: mean radial ~6.7 px.
@@ -485,7 +517,7 @@ mod tests {
         let [w, h] = cfg.net.image_wh.map(|v| v as f32);
         let [rw, _] = cfg.net.raw_wh.map(|v| v as f32);
         let scale = rw / w;
-        let s = generate(&cfg, 200, &mut ChaCha8Rng::seed_from_u64(5));
+        let s = generate(&cfg, 200, 0, &mut ChaCha8Rng::seed_from_u64(5));
         let truths = gazes(&s.truth_px).unwrap();
         for t in &truths {
             // The midpoint of the two eyes' blobs is within the spread of the centre.

@@ -1,12 +1,12 @@
 //! The batch loader on simulator data: the crop-position shift (a dataset recorded with a fovea
 //! margin gives the networks the same crops as one without in validation, and in training moves
-//! each crop and its gaze input together), the goal-relative trajectory targets and the absolute
-//! gripper target.
+//! each crop and its gaze input together), the gaze predictor's translated global image (image and
+//! gaze label move together), the goal-relative trajectory targets and the absolute gripper target.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_train::AugmentConfig;
-use gcda_train::augment::{crop_shift, sample_seed};
+use gcda_train::augment::{crop_shift, gaze_shift, sample_seed};
 use gcda_train::batch::{ImageSource, Item, LoaderSpec, fit_normalizers};
 use gcda_train::data::SubtaskData;
 use gcda_train::{GoalStatistics, GripperAction, TrajectoryStatistics};
@@ -220,6 +220,68 @@ fn the_margin_window_holds_the_crop_and_training_moves_crop_and_gaze_together() 
     );
     assert_eq!(crop_shift(6.0, 0, 9), [0, 0]);
     assert_eq!(crop_shift(0.0, 10, 9), [0, 0]);
+}
+
+#[test]
+fn a_translated_global_image_moves_the_gaze_label_with_it_for_the_gaze_predictor_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data =
+        Arc::new(SubtaskData::load(&collect(tmp.path(), 0), SubtaskId::GraspBanana, 2, &|| {}).unwrap());
+    let items: Vec<Item> = (0..data.samples.len().min(24))
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect();
+    let shift = AugmentConfig {
+        gaze_shift_px: 5,
+        ..AugmentConfig::none()
+    };
+    let global = |augment| LoaderSpec {
+        image: ImageSource::Global,
+        ..spec(&data, augment)
+    };
+    let (run, epoch) = (4, 2);
+    let train = global(shift.for_network(true))
+        .build(&items, Some((run, epoch)))
+        .unwrap();
+    let [w, h] = train.image_wh;
+    let per_px = [data.raw_wh[0] as f32 / w as f32, data.raw_wh[1] as f32 / h as f32];
+    let mut moved = 0;
+    for (row, it) in items.iter().enumerate() {
+        let [sx, sy] = gaze_shift(5, sample_seed(run, epoch, it.index as u64));
+        assert!(sx.abs() <= 5 && sy.abs() <= 5);
+        moved += usize::from(sx != 0 || sy != 0);
+        let g = &data.samples[it.index].gaze;
+        let (fx, fy) = (sx as f32 * per_px[0], sy as f32 * per_px[1]);
+        let want = [g[0] + fx, g[1] + fy, g[2] + fx, g[3] + fy];
+        assert_eq!(&train.gaze_px[row * 4..row * 4 + 4], &want, "row {row}");
+        // The right eye's green channel: the stored image's pixel `shift` up-left, or the edge.
+        let stored = &data.samples[it.index].global.right;
+        let got = &train.image[row * 6 * w * h + 4 * w * h..row * 6 * w * h + 5 * w * h];
+        for (x, y) in [(0, 0), (w / 2, h / 3), (w - 1, h - 1), (7, h - 2)] {
+            let src_x = (x as i64 - sx).clamp(0, w as i64 - 1) as u32;
+            let src_y = (y as i64 - sy).clamp(0, h as i64 - 1) as u32;
+            let want = f32::from(stored.pixel(src_x, src_y).unwrap()[1]) / 255.0;
+            assert_eq!(got[y * w + x], want, "row {row} pixel ({x}, {y})");
+        }
+    }
+    assert!(
+        moved * 2 > items.len(),
+        "only {moved} of {} images moved",
+        items.len()
+    );
+    // Validation, and every network but the gaze predictor: the stored image and gaze.
+    let val = global(shift).build(&items, None).unwrap();
+    let other = global(shift.for_network(false))
+        .build(&items, Some((run, epoch)))
+        .unwrap();
+    let plain = global(AugmentConfig::none()).build(&items, None).unwrap();
+    for b in [&val, &other] {
+        assert_eq!(b.gaze_px, plain.gaze_px);
+        assert!(b.image == plain.image);
+    }
 }
 
 #[test]

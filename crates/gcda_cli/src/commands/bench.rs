@@ -57,42 +57,51 @@ pub enum BenchCommand {
     /// noise on the label, and reports the error curve beside the noise floor and the constant
     /// predictor. Runs once with the mixture fitted in whitened gaze coordinates (what `gcda
     /// train` does) and, with `--compare-pixels`, once in range-normalised pixels.
-    GazeSynthetic {
-        /// Optimizer steps per run.
-        #[arg(long, default_value_t = 2000, value_parser = super::parse_count)]
-        steps: usize,
-        /// Distractor blobs (red and blue) per image.
-        #[arg(long, default_value_t = 0)]
-        distractors: usize,
-        /// Keep the blob within this many global-image pixels of the image centre per axis (a
-        /// real subtask's target moves only a few pixels between scenes: GraspBanana's ~3.5);
-        /// unset, anywhere in the image.
-        #[arg(long, value_parser = super::parse_positive_f32)]
-        spread_px: Option<f32>,
-        /// The SpatialSoftmax's temperature at initialisation (above 0; 1 as `gcda train`
-        /// starts it).
-        #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive_f32)]
-        initial_temperature: f32,
-        /// Also train with the plain range normalisation of the gaze (range-normalised pixel coordinates, for comparison).
-        #[arg(long)]
-        compare_pixels: bool,
-        /// Learning rate, constant (the `sim` schedule's gaze rate; the paper's is 1e-4).
-        #[arg(long, default_value_t = 1e-3, value_parser = super::parse_positive)]
-        lr: f64,
-        /// Network size: `sim` (128x72 global image), or `tiny` (32x18, the test's size).
-        #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
-        preset: NetPresetArg,
-        /// Seed of the data and the initialisation.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Directory for `report.md`, `curve.json` and `curve.png`.
-        #[arg(long, default_value = "runs/gaze-synthetic")]
-        out: PathBuf,
-    },
+    GazeSynthetic(GazeSyntheticArgs),
     /// How precise each subtask's networks must be: every expert demonstration replayed through
     /// Algorithm 1's executor with the effective arm's goal offset along x, y, z or yaw, scored by
     /// the simulator (success against the offset, per subtask; `tolerance.md`).
     Tolerance(super::tolerance::ToleranceArgs),
+}
+
+/// Arguments of `gcda bench gaze-synthetic`.
+#[derive(Debug, Args)]
+pub struct GazeSyntheticArgs {
+    /// Optimizer steps per run.
+    #[arg(long, default_value_t = 2000, value_parser = super::parse_count)]
+    pub steps: usize,
+    /// Distractor blobs (red and blue) per image.
+    #[arg(long, default_value_t = 0)]
+    pub distractors: usize,
+    /// Keep the blob within this many global-image pixels of the image centre per axis (a
+    /// real subtask's target moves only a few pixels between scenes: GraspBanana's ~3.5);
+    /// unset, anywhere in the image.
+    #[arg(long, value_parser = super::parse_positive_f32)]
+    pub spread_px: Option<f32>,
+    /// Translate the training images by up to this many global-image pixels per axis, the
+    /// labels with them (`gcda train --gaze-shift-px`); evaluation images stay put. 0: none.
+    #[arg(long, default_value_t = 0)]
+    pub gaze_shift_px: u32,
+    /// The SpatialSoftmax's temperature at initialisation (above 0; 1 as `gcda train`
+    /// starts it).
+    #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive_f32)]
+    pub initial_temperature: f32,
+    /// Also train with the plain range normalisation of the gaze (range-normalised pixel
+    /// coordinates, for comparison).
+    #[arg(long)]
+    pub compare_pixels: bool,
+    /// Learning rate, constant (the `sim` schedule's gaze rate; the paper's is 1e-4).
+    #[arg(long, default_value_t = 1e-3, value_parser = super::parse_positive)]
+    pub lr: f64,
+    /// Network size: `sim` (128x72 global image), or `tiny` (32x18, the test's size).
+    #[arg(long, value_enum, default_value_t = NetPresetArg::Sim)]
+    pub preset: NetPresetArg,
+    /// Seed of the data and the initialisation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Directory for `report.md`, `curve.json` and `curve.png`.
+    #[arg(long, default_value = "runs/gaze-synthetic")]
+    pub out: PathBuf,
 }
 
 /// Runs `gcda bench`.
@@ -106,43 +115,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             out,
         } => train(*preset, *steps, python, twin, out.as_ref()),
         BenchCommand::Control { steps, out } => control(*steps, out.as_ref()),
-        BenchCommand::GazeSynthetic {
-            steps,
-            distractors,
-            spread_px,
-            initial_temperature,
-            compare_pixels,
-            lr,
-            preset,
-            seed,
-            out,
-        } => gaze_synthetic(
-            *steps,
-            *distractors,
-            *spread_px,
-            *initial_temperature,
-            *compare_pixels,
-            *lr,
-            *preset,
-            *seed,
-            out,
-        ),
+        BenchCommand::GazeSynthetic(g) => gaze_synthetic(g),
         BenchCommand::Tolerance(t) => super::tolerance::run(t),
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn gaze_synthetic(
-    steps: usize,
-    distractors: usize,
-    spread_px: Option<f32>,
-    initial_temperature: f32,
-    compare_pixels: bool,
-    lr: f64,
-    preset: NetPresetArg,
-    seed: u64,
-    out: &std::path::Path,
-) -> anyhow::Result<ExitCode> {
+fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
+    let GazeSyntheticArgs {
+        steps,
+        distractors,
+        spread_px,
+        gaze_shift_px,
+        initial_temperature,
+        compare_pixels,
+        lr,
+        preset,
+        seed,
+        ref out,
+    } = *args;
     anyhow::ensure!(
         lr.is_finite() && lr > 0.0,
         "--lr must be a positive number, got {lr}"
@@ -167,6 +157,7 @@ fn gaze_synthetic(
         let cfg = SyntheticGazeConfig {
             distractors,
             spread_px,
+            train_shift_px: gaze_shift_px,
             whiten: *whiten,
             learning_rate: lr,
             seed,
@@ -196,6 +187,11 @@ fn gaze_synthetic(
         )),
         runs.first().map_or(0, |r| r.1.config.eval_images),
         spread_px.map_or(String::new(), |s| format!(" --spread-px {s}"))
+            + &if gaze_shift_px == 0 {
+                String::new()
+            } else {
+                format!(" --gaze-shift-px {gaze_shift_px}")
+            }
             + &if initial_temperature == 1.0 {
                 String::new()
             } else {

@@ -236,7 +236,15 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
-        augment: Default::default(),
+        // Without a margin there is no crop to shift (and `gcda train` would warn so).
+        augment: gcda_train::AugmentConfig {
+            crop_shift_px: if args.subtask.fovea_margin() > 0 {
+                gcda_train::AugmentConfig::default().crop_shift_px
+            } else {
+                0.0
+            },
+            ..Default::default()
+        },
     })
     .context("training")?;
     let train_s = t_train.elapsed().as_secs_f64();

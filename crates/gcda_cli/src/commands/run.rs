@@ -123,6 +123,35 @@ impl Default for ControllerArgs {
 }
 
 impl ControllerArgs {
+    /// Refuses a switch that would act on none of `subtasks`: `--close-at` and `--idle-arm hold`
+    /// act on the effective arm of Table I (and the other one), so where no learned subtask names
+    /// one (Move: both arms act) they would change nothing while the command line says they did.
+    pub fn check(&self, subtasks: &[SubtaskId]) -> anyhow::Result<()> {
+        let armed = subtasks
+            .iter()
+            .any(|s| !s.spec().is_hand_crafted() && s.spec().effective_arm.is_some());
+        if armed {
+            return Ok(());
+        }
+        let names: Vec<&str> = subtasks.iter().map(|s| s.name()).collect();
+        if self.close_at.is_some() {
+            bail!(
+                "--close-at: none of the subtasks run here ({}) names an effective arm (Table I), so \
+                 there is no gripper it could close",
+                names.join(", ")
+            );
+        }
+        if self.idle_arm != IdleArm::default() {
+            bail!(
+                "--idle-arm {}: none of the subtasks run here ({}) names an effective arm (Table I), \
+                 so no arm is idle",
+                self.idle_arm,
+                names.join(", ")
+            );
+        }
+        Ok(())
+    }
+
     /// The controller configuration at `preset` with these switches.
     pub fn config(&self, preset: VisionPreset) -> ControllerConfig {
         ControllerConfig {
@@ -260,6 +289,8 @@ pub fn closed_loop_trials(
         controller,
         scene,
     } = *options;
+    let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
+    controller.check(&subtasks)?;
     let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
     let mut writer = match record {
         Some(dir) => Some(
@@ -275,7 +306,6 @@ pub fn closed_loop_trials(
     if let Some(dir) = trace {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
     let Some(&first) = subtasks.first() else {
         bail!("none of the runs is a subtask of task `{}`", task.name());
     };
@@ -632,6 +662,25 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 mod tests {
     use super::*;
     use SubtaskId::*;
+
+    #[test]
+    fn gripper_and_idle_arm_switches_are_refused_where_no_subtask_names_an_effective_arm() {
+        let close = ControllerArgs {
+            close_at: Some(0.7),
+            ..ControllerArgs::default()
+        };
+        let hold = ControllerArgs {
+            idle_arm: IdleArm::Hold,
+            ..ControllerArgs::default()
+        };
+        for args in [close, hold] {
+            let err = args.check(&[Move]).unwrap_err().to_string();
+            assert!(err.contains("move") && err.contains("effective arm"), "{err}");
+            args.check(&[GraspNeck]).unwrap();
+            args.check(&[PeelNeck, Move]).unwrap();
+        }
+        ControllerArgs::default().check(&[Move]).unwrap();
+    }
 
     #[test]
     fn wilson_intervals_match_the_textbook_values() {

@@ -81,6 +81,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     if subtasks.is_empty() {
         bail!("none of the runs is a subtask of task `{}`", args.task.name());
     }
+    args.controller.check(&subtasks)?;
     config.subtasks = subtasks.clone();
     let models = args.models.clone();
     let factory = move || -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {

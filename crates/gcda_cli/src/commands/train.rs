@@ -99,6 +99,12 @@ pub struct TrainArgs {
     /// rectangle hides the few-pixel gaze target from one eye).
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_gaze, action = clap::ArgAction::Set)]
     pub erase_gaze: bool,
+    /// Translate the gaze predictor's global image in training by up to this many global-image
+    /// pixels per axis (uniform, both eyes alike), the recorded gaze moved with it, so that the
+    /// predictor sees its target move across the image and not only the few pixels it moves
+    /// between scenes. 0 (the paper) disables it.
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().gaze_shift_px)]
+    pub gaze_shift_px: u32,
     /// Train without verifying the datasets first. By default every file that `meta/gcda.json`
     /// records is checked against its SHA-256 (--data and --next-data) and a dataset that does not
     /// match is refused: one read of the bytes, the cheapest check that sees a changed value,
@@ -158,6 +164,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         augment: gcda_train::AugmentConfig {
             crop_shift_px: args.crop_shift_px,
             erase_gaze: args.erase_gaze,
+            gaze_shift_px: args.gaze_shift_px,
             ..Default::default()
         },
     };
