@@ -608,18 +608,33 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.image_wh = check_wh("gaze predictor global image", cfg.image_wh, data.global_wh, adopt)?;
         cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
+        let half = data.global_wh[0].min(data.global_wh[1]) / 2;
+        if augment.gaze_shift_px as usize >= half {
+            return Err(config_error(
+                "augment.gaze_shift_px",
+                format!(
+                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
+                    augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
+                ),
+            ));
+        }
         let (train, val) = both(&|_| Some(0));
         let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
+        let mut job = GazeJob::new(cfg, &gazes, true);
+        if augment.gaze_shift_px > 0 {
+            let raw_per_global = [0, 1].map(|k| data.raw_wh[k] as f32 / data.global_wh[k] as f32);
+            job = job.whiten_on(&translated_gazes(
+                &gazes,
+                augment.gaze_shift_px,
+                raw_per_global,
+                opts.seed,
+            ));
+        }
         planned.push(Planned {
             name: "gaze".into(),
             kind: NetworkKind::Gaze,
             role: Role::Gaze,
-            plan: Plan::Gaze(GazeJob::new(cfg, &gazes, true).whiten_on(&translated_gazes(
-                &gazes,
-                augment.gaze_shift_px,
-                [0, 1].map(|k| data.raw_wh[k] as f32 / data.global_wh[k] as f32),
-                opts.seed,
-            ))),
+            plan: Plan::Gaze(job),
             image: ImageSource::Global,
             train,
             val,
@@ -826,16 +841,6 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         ));
     }
     planned.sort_by_key(|p| NetworkKind::ALL.iter().position(|k| *k == p.kind));
-    let half = data.global_wh[0].min(data.global_wh[1]) / 2;
-    if augment.gaze_shift_px as usize >= half && opts.trains(NetworkKind::Gaze) {
-        return Err(config_error(
-            "augment.gaze_shift_px",
-            format!(
-                "{} px would move the {}x{} global image by half its height or more (expected under {half})",
-                augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
-            ),
-        ));
-    }
     if augment.crop_shift_px > 0.0
         && data.fovea_margin == 0
         && planned.iter().any(|p| p.image == ImageSource::Fovea)

@@ -283,6 +283,14 @@ fn gazes(rows: &[f32]) -> Result<Vec<Gaze>> {
         .collect()
 }
 
+/// Flat `[x_l, y_l, x_r, y_r, ...]` labels as one array per image.
+fn rows(gaze_px: &[f32]) -> Vec<[f32; 4]> {
+    gaze_px
+        .chunks_exact(4)
+        .map(|c| [c[0], c[1], c[2], c[3]])
+        .collect()
+}
+
 /// Trains the gaze predictor on synthetic blobs and evaluates it every `eval_every` steps.
 pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGazeReport> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -295,7 +303,7 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     // Whitening and the constant predictor come from a training-distribution sample, as
     // `gcda train` fits them on the training split.
     let fit = generate(cfg, 2000, 0, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xf17));
-    let fit_gazes: Vec<[f32; 4]> = fit.gaze_px.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+    let fit_gazes = rows(&fit.gaze_px);
     let mut net = cfg.net.clone();
     net.seed = cfg.seed;
     net.optim.learning_rate = cfg.learning_rate;
@@ -308,12 +316,7 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
             cfg.train_shift_px,
             &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xf18),
         );
-        let shifted: Vec<[f32; 4]> = shifted
-            .gaze_px
-            .chunks(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect();
-        job = job.whiten_on(&shifted);
+        job = job.whiten_on(&rows(&shifted.gaze_px));
     }
     if cfg.whiten && job.cfg.whitening.is_none() {
         return Err(TrainError::Config {

@@ -43,6 +43,17 @@ fn acting_items(data: &SubtaskData) -> Vec<Item> {
         .collect()
 }
 
+/// The first `n` frames of `data` (all of them if fewer), as loader items of source 0.
+fn first_items(data: &SubtaskData, n: usize) -> Vec<Item> {
+    (0..data.samples.len().min(n))
+        .map(|index| Item {
+            source: 0,
+            index,
+            label: 0,
+        })
+        .collect()
+}
+
 fn spec(data: &Arc<SubtaskData>, augment: AugmentConfig) -> LoaderSpec {
     LoaderSpec {
         sources: vec![Arc::clone(data)],
@@ -147,13 +158,7 @@ fn the_margin_window_holds_the_crop_and_training_moves_crop_and_gaze_together() 
     assert_eq!(wide.fovea_margin, margin);
     assert_eq!(wide.fovea_wh, plain.fovea_wh);
     assert_eq!(wide.samples.len(), plain.samples.len());
-    let items: Vec<Item> = (0..wide.samples.len().min(24))
-        .map(|index| Item {
-            source: 0,
-            index,
-            label: 0,
-        })
-        .collect();
+    let items = first_items(&wide, 24);
 
     // Validation: the centre of the window, the recorded gaze: what the margin-free data holds.
     let val_plain = spec(&plain, AugmentConfig::none()).build(&items, None).unwrap();
@@ -227,13 +232,7 @@ fn a_translated_global_image_moves_the_gaze_label_with_it_for_the_gaze_predictor
     let tmp = tempfile::tempdir().unwrap();
     let data =
         Arc::new(SubtaskData::load(&collect(tmp.path(), 0), SubtaskId::GraspBanana, 2, &|| {}).unwrap());
-    let items: Vec<Item> = (0..data.samples.len().min(24))
-        .map(|index| Item {
-            source: 0,
-            index,
-            label: 0,
-        })
-        .collect();
+    let items = first_items(&data, 24);
     let shift = AugmentConfig {
         gaze_shift_px: 5,
         ..AugmentConfig::none()
