@@ -11,6 +11,9 @@ does not, the defect is in gcda's networks; if neither does, it is the recipe.
 
     python3 bench/torch/gaze_twin.py --steps 2000            # whitened gaze (what gcda trains)
     python3 bench/torch/gaze_twin.py --steps 2000 --pixels   # range-normalised pixels
+    python3 bench/torch/gaze_twin.py --steps 2000 --keypoint-loss 1   # with gcda's keypoint loss
+
+`gaze_twin_dataset.py` trains the same network on a recorded dataset's global images.
 
 Prints the same columns as `gcda bench gaze-synthetic`.
 """
@@ -75,11 +78,16 @@ class GazePredictor(nn.Module):
         self.fc2 = nn.Linear(200, n * (1 + 2 * d + d * (d - 1) // 2))
         self.n, self.d = n, d
 
-    def forward(self, x):
+    def maps(self, x):
+        """The last convolution's map, before the SpatialSoftmax."""
         for i, c in enumerate(self.convs):
             x = c(x)
             if i + 1 < len(self.convs):
                 x = torch.relu(x)
+        return x
+
+    def forward(self, x, maps=None):
+        x = self.maps(x) if maps is None else maps
         r = self.fc2(torch.relu(self.fc1(self.ss(x)))).view(x.shape[0], self.n, -1)
         d = self.d
         log_w = torch.log_softmax(r[:, :, 0], 1)
@@ -99,6 +107,45 @@ def nll(out, t):
     return -torch.logsumexp(lc, 1).mean()
 
 
+def bilinear_targets(points, h, w):
+    """`[b, 2]` points in SpatialSoftmax coordinates ([-1, 1] from the first to the last pixel
+    centre) -> `[b, h*w]` distributions on their four nearest pixel centres (as gcda_nn's
+    `bilinear_target`)."""
+    u = ((points[:, 0].clamp(-1, 1) + 1) * 0.5 * (w - 1)).clamp(0, w - 1)
+    v = ((points[:, 1].clamp(-1, 1) + 1) * 0.5 * (h - 1)).clamp(0, h - 1)
+    u0 = u.floor().clamp(max=w - 2)
+    v0 = v.floor().clamp(max=h - 2)
+    fu, fv = u - u0, v - v0
+    t = torch.zeros(points.shape[0], h * w)
+    for du, dv, wgt in [(0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)]:
+        t.scatter_add_(1, ((v0 + dv) * w + (u0 + du)).long()[:, None], wgt[:, None])
+    return t
+
+
+def keypoint_loss(net, maps, gaze_px):
+    """gcda's keypoint loss (`GazePredictor::keypoint_loss_px`): cross-entropy of feature point
+    0's softmax against the left gaze and of feature point 1's against the right, summed over the
+    eyes, averaged over the batch."""
+    b, _, h, w = maps.shape
+    log_p = torch.log_softmax(maps[:, :2].reshape(b, 2, h * w) / net.ss.log_temperature.exp(), 2)
+    loss = 0.0
+    for eye in range(2):
+        pts = torch.stack([2 * gaze_px[:, 2 * eye] / RW - 1, 2 * gaze_px[:, 2 * eye + 1] / RH - 1], 1)
+        loss = loss - (bilinear_targets(pts, h, w) * log_p[:, eye]).sum(1).mean()
+    return loss
+
+
+def train_step(net, opt, x, gaze_px, to_z, keypoint_weight):
+    """One optimiser step on the NLL of the whitened gaze, plus the keypoint loss at its weight."""
+    maps = net.maps(x)
+    loss = nll(net(x, maps), to_z(gaze_px))
+    if keypoint_weight > 0:
+        loss = loss + keypoint_weight * keypoint_loss(net, maps, gaze_px)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+
+
 def stereo_error(p, t):
     return ((((p[:, :2] - t[:, :2]) ** 2).sum(1).sqrt() + ((p[:, 2:] - t[:, 2:]) ** 2).sum(1).sqrt()) / 2).mean().item()
 
@@ -111,6 +158,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--temperature", type=float, default=1.0, help="initial SpatialSoftmax temperature")
+    ap.add_argument("--keypoint-loss", type=float, default=0.0, help="weight of the keypoint loss (gcda's default: 1)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
@@ -147,10 +195,7 @@ def main():
             break
         t0 = time.time()
         x, gz, _ = make(16, g)
-        loss = nll(net(x), to_z(gz))
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+        train_step(net, opt, x, gz, to_z, a.keypoint_loss)
         spent += time.time() - t0
 
 

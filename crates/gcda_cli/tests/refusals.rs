@@ -78,6 +78,14 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--lr-scale", "above 0"],
         ),
         (
+            [&train[..], &["--gaze-keypoint-loss=-1"]].concat(),
+            &["--gaze-keypoint-loss", "at least 0"],
+        ),
+        (
+            [&train[..], &["--gaze-keypoint-loss", "NaN"]].concat(),
+            &["--gaze-keypoint-loss", "at least 0"],
+        ),
+        (
             [&run[..], &["--trials", "0"]].concat(),
             &["--trials", "at least 1"],
         ),

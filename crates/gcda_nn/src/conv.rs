@@ -321,8 +321,19 @@ impl KeypointEncoder {
     /// - `xs`: `[b, in_channels, h, w]`
     /// - returns `[b, 2 * c_last]` feature-point coordinates in `[-1, 1]`
     pub fn forward(&self, xs: Tensor<4>) -> Result<Tensor<2>> {
+        self.spatial_softmax.forward(self.feature_maps(xs)?)
+    }
+
+    /// The last convolution's map, before the SpatialSoftmax: what an auxiliary loss on a feature
+    /// point's distribution ([`SpatialSoftmax::log_probs`]) reads. `forward(x)` equals
+    /// `spatial_softmax.forward(feature_maps(x))`.
+    ///
+    /// # Shapes
+    /// - `xs`: `[b, in_channels, h, w]`
+    /// - returns `[b, c_last, h', w']`
+    pub fn feature_maps(&self, xs: Tensor<4>) -> Result<Tensor<4>> {
         check_shape(
-            "KeypointEncoder::forward xs",
+            "KeypointEncoder xs",
             &xs.dims(),
             &[None, Some(self.in_channels), None, None],
         )?;
@@ -334,7 +345,7 @@ impl KeypointEncoder {
                 xs = relu(xs);
             }
         }
-        self.spatial_softmax.forward(xs)
+        Ok(xs)
     }
 }
 

@@ -5,7 +5,7 @@ use crate::Result;
 use crate::check::check_shape;
 use crate::init::ParamRng;
 use burn::module::{Module, Param};
-use burn::tensor::activation::softmax;
+use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// SpatialSoftmax with a learned temperature (`exp(log_temperature)` divides the logits), as in
@@ -37,20 +37,60 @@ impl SpatialSoftmax {
     ///   bottom, both in `[-1, 1]` (pixel centres).
     pub fn forward(&self, xs: Tensor<4>) -> Result<Tensor<2>> {
         let [b_sz, c, h, w] = xs.dims();
-        check_shape(
-            "SpatialSoftmax::forward xs",
-            &[b_sz, c, h, w],
-            &[None, None, None, None],
-        )?;
         let device = xs.device();
-        let temp = self.log_temperature.val().exp().reshape([1, 1, 1]);
-        let logits = xs.reshape([b_sz, c, h * w]) / temp;
-        let probs = softmax(logits, 2); // [b, c, h*w]
+        let probs = softmax(self.logits(xs)?, 2); // [b, c, h*w]
         let (pos_x, pos_y) = pixel_grid(h, w, &device);
         let ex = (probs.clone() * pos_x.reshape([1, 1, h * w])).sum_dim(2); // [b, c, 1]
         let ey = (probs * pos_y.reshape([1, 1, h * w])).sum_dim(2);
         Ok(Tensor::cat(vec![ex, ey], 2).reshape([b_sz, 2 * c]))
     }
+
+    /// Log-probabilities of the softmax over each channel's pixels, the distribution whose
+    /// expectation [`Self::forward`] returns.
+    ///
+    /// # Shapes
+    /// - `xs`: `[b, c, h, w]`
+    /// - returns `[b, c, h * w]`, pixels row-major
+    pub fn log_probs(&self, xs: Tensor<4>) -> Result<Tensor<3>> {
+        Ok(log_softmax(self.logits(xs)?, 2))
+    }
+
+    /// The temperature-scaled logits `[b, c, h * w]`.
+    fn logits(&self, xs: Tensor<4>) -> Result<Tensor<3>> {
+        let [b_sz, c, h, w] = xs.dims();
+        check_shape("SpatialSoftmax xs", &[b_sz, c, h, w], &[None, None, None, None])?;
+        let temp = self.log_temperature.val().exp().reshape([1, 1, 1]);
+        Ok(xs.reshape([b_sz, c, h * w]) / temp)
+    }
+}
+
+/// The distribution over an `h x w` grid (row-major) that puts a point's mass on its four nearest
+/// pixel centres, bilinearly: the target of a cross-entropy that pulls a channel's softmax onto
+/// the point ([`SpatialSoftmax::log_probs`]). `point` is `[x, y]` in the coordinates of
+/// [`SpatialSoftmax::forward`] (`[-1, 1]` from the first to the last pixel centre); a point
+/// outside is clamped to the border. Its expectation over the grid is the (clamped) point itself.
+pub fn bilinear_target(point: [f32; 2], h: usize, w: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; h * w];
+    if h == 0 || w == 0 {
+        return out;
+    }
+    // Continuous grid index of the point, per axis: its two neighbours and the upper's weight.
+    let axis = |v: f32, n: usize| -> (usize, usize, f32) {
+        if n == 1 || !v.is_finite() {
+            return (0, 0, 0.0);
+        }
+        let u = ((v.clamp(-1.0, 1.0) + 1.0) * 0.5 * (n - 1) as f32).clamp(0.0, (n - 1) as f32);
+        let lo = (u.floor() as usize).min(n - 2);
+        (lo, lo + 1, u - lo as f32)
+    };
+    let (x0, x1, fx) = axis(point[0], w);
+    let (y0, y1, fy) = axis(point[1], h);
+    for (r, wr) in [(y0, 1.0 - fy), (y1, fy)] {
+        for (c, wc) in [(x0, 1.0 - fx), (x1, fx)] {
+            out[r * w + c] += wr * wc;
+        }
+    }
+    out
 }
 
 /// Pixel-centre coordinates in `[-1, 1]` of an `h x w` grid, row-major, as two `[h*w]` tensors.
@@ -124,5 +164,46 @@ mod tests {
             let ss = SpatialSoftmax::new(&mut ParamRng::new(0), &device);
             to_vec("ss", ss.forward(xs()).unwrap()).unwrap()[0]
         });
+    }
+
+    #[test]
+    fn a_bilinear_target_sums_to_one_and_its_expectation_is_the_point() {
+        let (h, w) = (3, 5);
+        for point in [[0.3f32, -0.6], [-1.0, 1.0], [1.0, -1.0], [0.0, 0.0], [2.5, -3.0]] {
+            let t = bilinear_target(point, h, w);
+            assert!((t.iter().sum::<f32>() - 1.0).abs() < 1e-6, "{t:?}");
+            let (gx, gy) = pixel_grid(h, w, &crate::cpu_device());
+            let (gx, gy) = (to_vec("x", gx).unwrap(), to_vec("y", gy).unwrap());
+            let ex: f32 = t.iter().zip(&gx).map(|(p, x)| p * x).sum();
+            let ey: f32 = t.iter().zip(&gy).map(|(p, y)| p * y).sum();
+            let want = point.map(|v| v.clamp(-1.0, 1.0));
+            assert!(
+                (ex - want[0]).abs() < 1e-5 && (ey - want[1]).abs() < 1e-5,
+                "{point:?}: {ex} {ey}"
+            );
+        }
+    }
+
+    #[test]
+    fn log_probs_are_the_log_of_the_distribution_whose_expectation_forward_returns() {
+        let device = crate::cpu_device();
+        let ss = SpatialSoftmax::with_temperature(&mut ParamRng::new(0), 0.5, &device);
+        let data: Vec<f32> = (0..2 * 12).map(|i| ((i * 7 % 11) as f32) * 0.3).collect();
+        let xs = || Tensor::<4>::from_data(TensorData::new(data.clone(), [1, 2, 3, 4]), &device);
+        let p: Vec<f32> = to_vec("lp", ss.log_probs(xs()).unwrap())
+            .unwrap()
+            .iter()
+            .map(|v| v.exp())
+            .collect();
+        let (gx, gy) = pixel_grid(3, 4, &device);
+        let (gx, gy) = (to_vec("x", gx).unwrap(), to_vec("y", gy).unwrap());
+        let points = to_vec("ss", ss.forward(xs()).unwrap()).unwrap();
+        for c in 0..2 {
+            let pc = &p[c * 12..(c + 1) * 12];
+            assert!((pc.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+            let ex: f32 = pc.iter().zip(&gx).map(|(p, x)| p * x).sum();
+            let ey: f32 = pc.iter().zip(&gy).map(|(p, y)| p * y).sum();
+            assert!((ex - points[2 * c]).abs() < 1e-5 && (ey - points[2 * c + 1]).abs() < 1e-5);
+        }
     }
 }

@@ -33,6 +33,11 @@ use serde::{Deserialize, Serialize};
 /// presets use 10-20): each runs on every control tick.
 const MAX_MODE_ITERS: usize = 1000;
 
+/// The presets' [`GazePredictorConfig::keypoint_loss_weight`]: the NLL and the cross-entropy are
+/// both of order one at the start, and at weight 1 the keypoint term has brought both eyes'
+/// feature points onto the target within ~1,000 steps on GraspBanana.
+pub const KEYPOINT_LOSS_WEIGHT: f32 = 1.0;
+
 /// Configuration of a [`GazePredictor`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GazePredictorConfig {
@@ -56,6 +61,20 @@ pub struct GazePredictorConfig {
     /// plain range normalisation of checkpoints written before it.
     #[serde(default)]
     pub whitening: Option<GazeWhitening>,
+    /// Weight of the keypoint loss added to eq. 1's NLL in training ([`GazePredictor::keypoint_loss_px`]):
+    /// the cross-entropy that pulls the softmax of feature point 0 onto the recorded left gaze and
+    /// that of feature point 1 onto the right gaze. Paper-silent, our addition; 0 is the paper's
+    /// loss (and the value of configs without the field). Why: trained on the NLL alone the
+    /// predictor learns the cue that late frames give away (the hand on the grasp point) and
+    /// memorises scenes, but does not find a small target where nothing else points at it, the
+    /// episode's first frame, where the global network plans (GraspBanana at t = 0: no better than
+    /// the constant predictor after 5,500 steps; with this loss within 1.3x the eye tracker's floor,
+    /// `docs/benchmarks.md`). The NLL's gradient reaches a feature point only through its expected
+    /// coordinate, `p_j (x_j - E[x])` per pixel, which is ~1/576 of the map at a uniform start; the
+    /// cross-entropy's, `p_j - t_j`, is of order one at the target's pixels. The network and its
+    /// output are unchanged: at run time the gaze is still the mixture's mode.
+    #[serde(default)]
+    pub keypoint_loss_weight: f32,
 }
 
 /// The affine map between raw-pixel gaze `x` and the whitened coordinates `z = L⁻¹ (x - m)` the
@@ -209,6 +228,7 @@ impl GazePredictorConfig {
             optim: OptimConfig::gaze(),
             seed: 0,
             whitening: None,
+            keypoint_loss_weight: KEYPOINT_LOSS_WEIGHT,
         }
     }
 
@@ -223,6 +243,7 @@ impl GazePredictorConfig {
             optim: OptimConfig::gaze(),
             seed: 0,
             whitening: None,
+            keypoint_loss_weight: KEYPOINT_LOSS_WEIGHT,
         }
     }
 
@@ -251,6 +272,24 @@ impl GazePredictorConfig {
         self.mdn().validate()?;
         if let Some(w) = &self.whitening {
             w.validate()?;
+        }
+        let w = self.keypoint_loss_weight;
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(PolicyError::Config {
+                network: NET,
+                field: "keypoint_loss_weight",
+                reason: format!("{w} (expected a finite number >= 0)"),
+            });
+        }
+        if w > 0.0 && self.encoder.out_dim() < 2 * 2 {
+            return Err(PolicyError::Config {
+                network: NET,
+                field: "keypoint_loss_weight",
+                reason: format!(
+                    "{w} needs at least 2 feature points (one per eye), the encoder has {}",
+                    self.encoder.out_dim() / 2
+                ),
+            });
         }
         Ok(())
     }
@@ -300,8 +339,54 @@ impl GazePredictor {
     /// - `image`: `[b, 6, h, w]` global stereo image (normalised)
     /// - returns a mixture over `[b, 4]` normalised gaze
     pub fn forward(&self, image: Tensor<4>) -> Result<MixtureParams> {
+        Ok(self.forward_with_maps(image)?.0)
+    }
+
+    /// [`Self::forward`] and the encoder's last feature maps (before the SpatialSoftmax), from
+    /// one pass: what [`Self::keypoint_loss_px`] reads.
+    ///
+    /// # Shapes
+    /// - `image`: `[b, 6, h, w]`; returns the mixture and `[b, c, h', w']`
+    pub fn forward_with_maps(&self, image: Tensor<4>) -> Result<(MixtureParams, Tensor<4>)> {
         check_image("GazePredictor::forward image", &image, self.image_wh)?;
-        Ok(self.mdn.forward(self.encoder.forward(image)?)?)
+        let maps = self.encoder.feature_maps(image)?;
+        let points = self.encoder.spatial_softmax.forward(maps.clone())?;
+        Ok((self.mdn.forward(points)?, maps))
+    }
+
+    /// The keypoint loss ([`GazePredictorConfig::keypoint_loss_weight`]): the cross-entropy of
+    /// feature point 0's softmax against the left gaze's pixel and of feature point 1's against
+    /// the right gaze's (each a bilinear target on the map's grid,
+    /// [`gcda_nn::spatial_softmax::bilinear_target`]), summed over the eyes, averaged over the
+    /// batch. Its minimum is the targets' entropy, not 0.
+    ///
+    /// # Shapes
+    /// - `maps`: `[b, c, h', w']` from [`Self::forward_with_maps`], `c >= 2`; `gaze_px`: `b`
+    ///   rows of `[x_l, y_l, x_r, y_r]` raw pixels, flat; returns `[1]`
+    pub fn keypoint_loss_px(&self, maps: Tensor<4>, gaze_px: &[f32]) -> Result<Tensor<1>> {
+        let [b, c, h, w] = maps.dims();
+        if c < 2 || gaze_px.len() != b * GAZE_DIM {
+            return Err(PolicyError::Input {
+                network: "GazePredictor",
+                reason: format!(
+                    "keypoint loss: {c} feature maps (expected at least 2) and {} gaze values (expected {} for {b} images)",
+                    gaze_px.len(),
+                    b * GAZE_DIM
+                ),
+            });
+        }
+        let [rw, rh] = self.raw_wh.map(|v| v as f32);
+        let mut targets = Vec::with_capacity(b * 2 * h * w);
+        for g in gaze_px.chunks(GAZE_DIM) {
+            for eye in 0..2 {
+                let point = [2.0 * g[2 * eye] / rw - 1.0, 2.0 * g[2 * eye + 1] / rh - 1.0];
+                targets.extend(gcda_nn::spatial_softmax::bilinear_target(point, h, w));
+            }
+        }
+        let device = maps.device();
+        let targets = Tensor::<3>::from_data(TensorData::new(targets, [b, 2, h * w]), &device);
+        let log_probs = self.encoder.spatial_softmax.log_probs(maps.narrow(1, 0, 2))?;
+        Ok((targets * log_probs).sum().neg() / b.max(1) as f32)
     }
 
     /// Pixel gaze `[b, 4]` to the mixture's coordinates (whitened, or range-normalised).
@@ -492,5 +577,61 @@ mod tests {
         json.as_object_mut().unwrap().remove("whitening");
         let cfg: GazePredictorConfig = serde_json::from_value(json).unwrap();
         assert_eq!(cfg.whitening, None);
+    }
+
+    #[test]
+    fn the_keypoint_loss_is_lowest_where_each_eyes_feature_point_sits_on_its_gaze() {
+        let device = gcda_nn::cpu_device();
+        let net = GazePredictorConfig::tiny().init(&device).unwrap();
+        let [w, h] = net.raw_wh.map(|v| v as f32);
+        // The tiny preset's last map (a few cells per axis for its 32x18 image).
+        let maps = net
+            .encoder
+            .feature_maps(Tensor::zeros([1, 6, 18, 32], &device))
+            .unwrap();
+        let [_, c, mh, mw] = maps.dims();
+        assert!(c >= 2);
+        // Channel 0 peaks at pixel (row 1, col 2), channel 1 at (row 2, col 5).
+        let peak = |cells: [(usize, usize); 2]| {
+            let mut data = vec![0.0f32; c * mh * mw];
+            for (ch, (r, col)) in cells.iter().enumerate() {
+                data[ch * mh * mw + r * mw + col] = 8.0;
+            }
+            Tensor::<4>::from_data(TensorData::new(data, [1, c, mh, mw]), &device)
+        };
+        // Raw pixels of a grid cell's centre (SpatialSoftmax coordinates -1..1 span the image).
+        let px = |r: usize, col: usize| [col as f32 / (mw - 1) as f32 * w, r as f32 / (mh - 1) as f32 * h];
+        let (l, r) = (px(1, 2), px(2, 5));
+        let gaze = [l[0], l[1], r[0], r[1]];
+        let loss = |maps| to_vec("kp", net.keypoint_loss_px(maps, &gaze).unwrap()).unwrap()[0];
+        let on = loss(peak([(1, 2), (2, 5)]));
+        let swapped = loss(peak([(2, 5), (1, 2)]));
+        let flat = loss(Tensor::zeros([1, c, mh, mw], &device));
+        assert!(
+            on < flat && flat < swapped,
+            "on {on}, flat {flat}, swapped {swapped}"
+        );
+        // The uniform map's loss is the log of the number of cells.
+        assert!((flat - 2.0 * ((mh * mw) as f32).ln()).abs() < 1e-3, "{flat}");
+        // A gaze count that does not match the batch is refused.
+        assert!(net.keypoint_loss_px(peak([(0, 0), (0, 0)]), &gaze[..3]).is_err());
+    }
+
+    #[test]
+    fn the_keypoint_loss_weight_must_be_finite_and_not_negative_and_defaults_to_the_papers_zero() {
+        for bad in [-1.0, f32::NAN, f32::INFINITY] {
+            let mut cfg = GazePredictorConfig::tiny();
+            cfg.keypoint_loss_weight = bad;
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("keypoint_loss_weight"), "{e}");
+        }
+        let mut json = serde_json::to_value(GazePredictorConfig::sim()).unwrap();
+        json.as_object_mut().unwrap().remove("keypoint_loss_weight");
+        let cfg: GazePredictorConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(cfg.keypoint_loss_weight, 0.0);
+        assert_eq!(
+            GazePredictorConfig::sim().keypoint_loss_weight,
+            KEYPOINT_LOSS_WEIGHT
+        );
     }
 }

@@ -221,13 +221,23 @@ impl Job for GazeJob {
         self.cfg.init(device).map_err(policy)
     }
     fn loss(&self, model: &GazePredictor, batch: &HostBatch, device: &Device) -> Result<Loss> {
-        let params = model.forward(batch.image_tensor(device)).map_err(policy)?;
+        let (params, maps) = model
+            .forward_with_maps(batch.image_tensor(device))
+            .map_err(policy)?;
         let nll = model
             .loss_px(&params, batch.rows(&batch.gaze_px, 4, device))
             .map_err(policy)?;
+        let weight = self.cfg.keypoint_loss_weight;
+        if weight == 0.0 {
+            return Ok(Loss {
+                total: nll.clone(),
+                parts: vec![("nll", nll)],
+            });
+        }
+        let keypoint = model.keypoint_loss_px(maps, &batch.gaze_px).map_err(policy)?;
         Ok(Loss {
-            total: nll.clone(),
-            parts: vec![("nll", nll)],
+            total: nll.clone() + keypoint.clone() * weight,
+            parts: vec![("nll", nll), ("keypoint", keypoint)],
         })
     }
     fn evaluate(&self, model: &GazePredictor, batches: &[HostBatch], device: &Device) -> Result<Metrics> {

@@ -266,6 +266,10 @@ pub struct TrainOptions {
     pub gripper_action: GripperAction,
     /// Augmentation of training images (photometric jitter, erasing, crop shift).
     pub augment: AugmentConfig,
+    /// Weight of the gaze predictor's keypoint loss
+    /// ([`GazePredictorConfig::keypoint_loss_weight`]; 0 is the paper's NLL alone; the presets use
+    /// [`gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT`]).
+    pub gaze_keypoint_loss: f32,
 }
 
 impl TrainOptions {
@@ -608,6 +612,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.image_wh = check_wh("gaze predictor global image", cfg.image_wh, data.global_wh, adopt)?;
         cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
         cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
+        cfg.keypoint_loss_weight = opts.gaze_keypoint_loss;
         let half = data.global_wh[0].min(data.global_wh[1]) / 2;
         if augment.gaze_shift_px as usize >= half {
             return Err(config_error(

@@ -6,7 +6,8 @@
 //! `EyeTrackerConfig` magnitudes). A predictor that localizes the blob reaches the label noise's
 //! floor; one that answers its mean stays at the constant predictor's error.
 //!
-//! Training is the trainer's own gaze job ([`GazeJob`]: NLL, RAdam with weight decay 0.01, batch
+//! Training is the trainer's own gaze job ([`GazeJob`]: NLL plus the keypoint loss at the preset's
+//! weight unless `keypoint_loss_weight` says otherwise, RAdam with weight decay 0.01, batch
 //! 16; lr 1e-3 as `gcda train --preset sim` starts it, `--lr 1e-4` the paper's), so the benchmark measures the network and recipe `gcda train`
 //! uses, not a copy of them. The PyTorch twin of the same benchmark is `bench/torch/gaze_twin.py`.
 
@@ -334,7 +335,13 @@ pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGaze
     let constant = gazes(&job.mean_gaze_px)?;
     let constant_px = mean_error(&vec![constant[0]; cfg.eval_images], &val_batch.gaze_px)?;
     let evaluate = |model: &GazePredictor, step: usize| -> Result<CurvePoint> {
-        let nll = crate::fit::loss_value(&job.loss(model, &val_batch, &eval_device)?.total)?;
+        let loss = job.loss(model, &val_batch, &eval_device)?;
+        let nll = loss
+            .parts
+            .iter()
+            .find(|(name, _)| *name == "nll")
+            .map_or(&loss.total, |(_, t)| t);
+        let nll = crate::fit::loss_value(nll)?;
         let [mode, mean, top] = model
             .point_estimates_px(
                 val_batch.image_tensor(&eval_device),

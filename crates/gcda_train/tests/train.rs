@@ -52,6 +52,7 @@ fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
+        gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
         augment: Default::default(),
     }
 }

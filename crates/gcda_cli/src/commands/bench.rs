@@ -86,6 +86,10 @@ pub struct GazeSyntheticArgs {
     /// starts it).
     #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive_f32)]
     pub initial_temperature: f32,
+    /// Weight of the keypoint loss added to the NLL (`gcda train --gaze-keypoint-loss`; 0: the
+    /// paper's NLL alone).
+    #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32)]
+    pub keypoint_loss: f32,
     /// Also train with the plain range normalisation of the gaze (range-normalised pixel
     /// coordinates, for comparison).
     #[arg(long)]
@@ -127,6 +131,7 @@ fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
         spread_px,
         gaze_shift_px,
         initial_temperature,
+        keypoint_loss,
         compare_pixels,
         lr,
         preset,
@@ -153,6 +158,7 @@ fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
     };
     let mut base = base;
     base.net.encoder.initial_temperature = initial_temperature;
+    base.net.keypoint_loss_weight = keypoint_loss;
     for (name, whiten) in variants {
         let cfg = SyntheticGazeConfig {
             distractors,
@@ -196,7 +202,8 @@ fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
                 String::new()
             } else {
                 format!(" --initial-temperature {initial_temperature}")
-            },
+            }
+            + &format!(" --keypoint-loss {keypoint_loss}"),
         if compare_pixels { " --compare-pixels" } else { "" },
         preset_name,
     );

@@ -43,6 +43,16 @@ pub fn parse_positive_f32(s: &str) -> Result<f32, String> {
     parse_positive(s).map(|v| v as f32)
 }
 
+/// Value parser of a weight that may be 0 but not negative (`--gaze-keypoint-loss`): a finite
+/// number, at least 0.
+pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number of at least 0")),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// Runs one parsed subcommand.
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {

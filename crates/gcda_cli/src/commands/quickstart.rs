@@ -76,7 +76,7 @@ impl QuickstartSubtask {
             QuickstartSubtask::GraspBanana => {
                 schedule.action = epochs;
                 schedule.global = Some(epochs);
-                schedule.gaze = (epochs / 2).max(1);
+                schedule.gaze = epochs;
             }
             QuickstartSubtask::PickCoin => {
                 schedule.action = epochs;
@@ -91,7 +91,8 @@ impl QuickstartSubtask {
 
 /// GraspBanana demonstrations of the default quickstart.
 const GRASP_BANANA_EPISODES: usize = 350;
-/// GraspBanana global-action epochs of the default quickstart (the gaze predictor gets half).
+/// GraspBanana global-action epochs of the default quickstart (the gaze predictor gets as many:
+/// at half, 3, it is 11 px from the grasp point in closed loop, at 6 within 10, docs/benchmarks.md).
 const GRASP_BANANA_GLOBAL_EPOCHS: usize = 6;
 
 /// Arguments of `gcda quickstart`.
@@ -118,7 +119,7 @@ pub struct QuickstartArgs {
     #[arg(long, value_parser = super::parse_count)]
     pub trials: Option<usize>,
     /// Epochs of the action networks [default: 6 for grasp-banana, whose gaze predictor gets
-    /// half; 4 for pick-coin, whose local network and gaze predictor get them, the ATC 1/6 and
+    /// as many; 4 for pick-coin, whose local network and gaze predictor get them, the ATC 1/6 and
     /// the global network 5/12, at least 1 each; with --full, `gcda train`'s schedule].
     #[arg(long, value_parser = super::parse_count)]
     pub epochs: Option<usize>,
@@ -236,6 +237,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         goal_statistics: Default::default(),
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
+        gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
         // Without a margin there is no crop to shift (and `gcda train` would warn so).
         augment: gcda_train::AugmentConfig {
             crop_shift_px: if args.subtask.fovea_margin() > 0 {
@@ -394,7 +396,7 @@ mod tests {
         assert_eq!(a.subtask, QuickstartSubtask::GraspBanana);
         assert_eq!((a.episodes(), a.trials()), (350, 20));
         let s = a.schedule();
-        assert_eq!((s.global, s.gaze), (Some(6), 3));
+        assert_eq!((s.global, s.gaze), (Some(6), 6));
         assert_eq!(a.subtask.fovea_margin(), 16);
     }
 

@@ -105,6 +105,12 @@ pub struct TrainArgs {
     /// between scenes. 0 (the paper) disables it.
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().gaze_shift_px)]
     pub gaze_shift_px: u32,
+    /// Weight of the gaze predictor's keypoint loss, added to the paper's NLL: a cross-entropy
+    /// that pulls the softmax of its first two feature points onto the recorded left and right
+    /// gaze. Without it (0, the paper's loss) the predictor learns the cues that late frames give
+    /// away and not the target itself, and answers the mean gaze on an episode's first frame.
+    #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32)]
+    pub gaze_keypoint_loss: f32,
     /// Train without verifying the datasets first. By default every file that `meta/gcda.json`
     /// records is checked against its SHA-256 (--data and --next-data) and a dataset that does not
     /// match is refused: one read of the bytes, the cheapest check that sees a changed value,
@@ -167,6 +173,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             gaze_shift_px: args.gaze_shift_px,
             ..Default::default()
         },
+        gaze_keypoint_loss: args.gaze_keypoint_loss,
     };
     // Options first (cheap), then the datasets' checksums, then the decode.
     gcda_train::check_options(&opts)?;
