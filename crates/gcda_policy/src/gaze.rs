@@ -34,8 +34,8 @@ use serde::{Deserialize, Serialize};
 const MAX_MODE_ITERS: usize = 1000;
 
 /// The presets' [`GazePredictorConfig::keypoint_loss_weight`]: the NLL and the cross-entropy are
-/// both of order one at the start, and at weight 1 the keypoint term has brought both eyes'
-/// feature points onto the target within ~1,000 steps on GraspBanana.
+/// both of order one at the start. At weight 1 the GraspBanana predictor is a third better than the
+/// constant over all frames after ~1,000 steps (docs/benchmarks.md); other weights are unmeasured.
 pub const KEYPOINT_LOSS_WEIGHT: f32 = 1.0;
 
 /// Configuration of a [`GazePredictor`].
@@ -68,8 +68,9 @@ pub struct GazePredictorConfig {
     /// predictor learns the cue that late frames give away (the hand on the grasp point) and
     /// memorises scenes, but does not find a small target where nothing else points at it, the
     /// episode's first frame, where the global network plans (GraspBanana at t = 0: no better than
-    /// the constant predictor after 5,500 steps; with this loss within 1.3x the eye tracker's floor,
-    /// `docs/benchmarks.md`). The NLL's gradient reaches a feature point only through its expected
+    /// the constant predictor after 5,500 steps; with this loss 0.88x the constant after the `sim`
+    /// schedule's 2,076 steps, and the PyTorch twin within 1.1x the eye tracker's floor after
+    /// 3,000, `docs/benchmarks.md`). The NLL's gradient reaches a feature point only through its expected
     /// coordinate, `p_j (x_j - E[x])` per pixel, which is ~1/576 of the map at a uniform start; the
     /// cross-entropy's, `p_j - t_j`, is of order one at the target's pixels. The network and its
     /// output are unchanged: at run time the gaze is still the mixture's mode.
