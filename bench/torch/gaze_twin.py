@@ -146,6 +146,23 @@ def train_step(net, opt, x, gaze_px, to_z, keypoint_weight):
     opt.step()
 
 
+def whitening(gazes):
+    """gcda's `GazeWhitening` of `[n, 4]` gazes (mean, Cholesky factor of the covariance plus a
+    0.5 px floor): the maps pixels -> whitened and back."""
+    m = gazes.mean(0)
+    chol = torch.linalg.cholesky(torch.cov(gazes.T) + 0.25 * torch.eye(4))
+    inv = torch.linalg.inv(chol)
+    return (lambda x: (x - m) @ inv.T), (lambda z: z @ chol.T + m)
+
+
+def point_estimates(out, to_px):
+    """The mixture's mean and its heaviest component's mean, in pixels."""
+    log_w, mu = out[0], out[1]
+    mean = to_px((log_w.exp()[..., None] * mu).sum(1))
+    top = to_px(mu[torch.arange(len(mu)), log_w.argmax(1)])
+    return mean, top
+
+
 def stereo_error(p, t):
     return ((((p[:, :2] - t[:, :2]) ** 2).sum(1).sqrt() + ((p[:, 2:] - t[:, 2:]) ** 2).sum(1).sqrt()) / 2).mean().item()
 
@@ -170,11 +187,7 @@ def main():
         to_z = lambda x: x * scale - 1
         to_px = lambda z: (z + 1) / scale
     else:
-        m = fit.mean(0)
-        chol = torch.linalg.cholesky(torch.cov(fit.T) + 0.25 * torch.eye(4))
-        inv = torch.linalg.inv(chol)
-        to_z = lambda x: (x - m) @ inv.T
-        to_px = lambda z: z @ chol.T + m
+        to_z, to_px = whitening(fit)
     net = GazePredictor(temperature=a.temperature)
     opt = torch.optim.RAdam(net.parameters(), lr=a.lr, weight_decay=0.01, decoupled_weight_decay=True)
     floor = stereo_error(vt, vg)
@@ -187,9 +200,7 @@ def main():
         if step % 250 == 0 or step == a.steps:
             with torch.no_grad():
                 out = net(vx)
-                log_w, mu = out[0], out[1]
-                top = to_px(mu[torch.arange(len(vx)), log_w.argmax(1)])
-                mean = to_px((log_w.exp()[..., None] * mu).sum(1))
+                mean, top = point_estimates(out, to_px)
                 print(f"| {step} | {spent:.0f} | {nll(out, to_z(vg)).item():.3f} | {stereo_error(mean, vg):.1f} | {stereo_error(top, vg):.1f} | {stereo_error(top, vt):.1f} |", flush=True)
         if step == a.steps:
             break

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from gaze_twin import GazePredictor, stereo_error, train_step  # noqa: E402
+from gaze_twin import GazePredictor, point_estimates, stereo_error, train_step, whitening  # noqa: E402
 
 
 def load(root):
@@ -69,10 +69,7 @@ def main():
     train = ~val & ((fr == 0) if a.first_frames_only else True)
     tri, vai, va0 = np.nonzero(train)[0], np.nonzero(val)[0], np.nonzero(val & (fr == 0))[0]
     m = g[tri].mean(0)
-    chol = torch.linalg.cholesky(torch.cov(g[tri].T) + 0.25 * torch.eye(4))
-    inv = torch.linalg.inv(chol)
-    to_z = lambda v: (v - m) @ inv.T
-    to_px = lambda z: z @ chol.T + m
+    to_z, to_px = whitening(g[tri])
     const = lambda idx: stereo_error(m[None].expand(len(idx), 4), g[idx])
     print(f"{a.data}: {len(tri)} training frames, {len(vai)} validation frames ({len(va0)} at t = 0); "
           f"constant {const(vai):.1f} px (t = 0: {const(va0):.1f}); keypoint loss {a.keypoint_loss}, lr {a.lr:g}")
@@ -87,9 +84,7 @@ def main():
             with torch.no_grad():
                 row = []
                 for idx in (vai, va0):
-                    log_w, mu = net(x[idx])[:2]
-                    mean = to_px((log_w.exp()[..., None] * mu).sum(1))
-                    top = to_px(mu[torch.arange(len(idx)), log_w.argmax(1)])
+                    mean, top = point_estimates(net(x[idx]), to_px)
                     row += [stereo_error(mean, g[idx]), stereo_error(top, g[idx])]
             print(f"| {step} | {spent:.0f} | " + " | ".join(f"{v:.1f}" for v in row) + " |", flush=True)
         if step == a.steps:
