@@ -61,6 +61,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
         gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
+        local_force_torque: false,
         augment: Default::default(),
     })
     .unwrap();

@@ -139,6 +139,17 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["gripper_action", "`grasp-banana` with method `gc-da`"],
         ),
         (
+            [&train[..], &["--only", "gaze", "--local-force-torque"]].concat(),
+            &[
+                "local_force_torque",
+                "no reactive local-action network is trained here",
+            ],
+        ),
+        (
+            [&banana_train("grasp-banana")[..], &["--local-force-torque"]].concat(),
+            &["local_force_torque", "`grasp-banana` with method `gc-da`"],
+        ),
+        (
             [&train[..], &["--only", "local", "--erase-gaze", "false"]].concat(),
             &["erase_gaze", "not trained here"],
         ),

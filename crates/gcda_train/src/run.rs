@@ -270,9 +270,20 @@ pub struct TrainOptions {
     /// ([`GazePredictorConfig::keypoint_loss_weight`]; 0 is the paper's NLL alone; the presets use
     /// [`gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT`]).
     pub gaze_keypoint_loss: f32,
+    /// Feed the right wrist's force/torque to the local-action network of a subtask whose Table I
+    /// row does not (the paper feeds it to Peel* only, where it is always on). Departs from the
+    /// paper; for PickCoin, whose expert closes when the fingers meet the table: the F/T feels
+    /// that contact (about -0.9 N against 0.05 N of noise), the fovea shows it within a pixel.
+    pub local_force_torque: bool,
 }
 
 impl TrainOptions {
+    /// Whether the local-action network gets the right wrist's force/torque (Table I's Peel*, or
+    /// [`TrainOptions::local_force_torque`]).
+    pub fn local_uses_force_torque(&self) -> bool {
+        self.subtask.spec().uses_force_torque || self.local_force_torque
+    }
+
     /// Whether network `kind` is among those [`TrainOptions::only`] asks for (all when unset).
     pub fn trains(&self, kind: NetworkKind) -> bool {
         self.only.as_ref().is_none_or(|o| o.contains(&kind))
@@ -525,6 +536,19 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
                 "gripper_action",
                 format!(
                     "no network trained here predicts actions (`{}` with method `{}`): only reactive networks have a gripper action",
+                    opts.subtask.name(),
+                    opts.method.name()
+                ),
+            ));
+        }
+    }
+    if opts.local_force_torque {
+        let reactive = opts.method.switches().local_kind == ActionKind::Reactive;
+        if !(spec.has_local() && reactive && opts.trains(NetworkKind::Local)) {
+            return Err(config_error(
+                "local_force_torque",
+                format!(
+                    "no reactive local-action network is trained here (`{}` with method `{}`): only it takes force/torque",
                     opts.subtask.name(),
                     opts.method.name()
                 ),
@@ -792,7 +816,10 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
                 .then_some(0)
             };
             let (train, val) = both(&keep);
-            match opts.method.local_config(opts.preset, spec.uses_force_torque) {
+            match opts
+                .method
+                .local_config(opts.preset, opts.local_uses_force_torque())
+            {
                 LocalNetConfig::Reactive(mut cfg) => {
                     cfg.fovea_wh =
                         check_wh("local-action network fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;

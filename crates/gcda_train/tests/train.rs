@@ -53,6 +53,7 @@ fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
         gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
+        local_force_torque: false,
         augment: Default::default(),
     }
 }
@@ -322,4 +323,30 @@ fn reach_right_trains_nsc_case_classifier_and_a_local_network_per_case() {
     let p =
         gcda_policy::deploy::TrainedPolicy::load(&tmp.path().join("run"), &gcda_nn::cpu_device()).unwrap();
     assert_eq!(p.manifest().networks.len(), 8);
+}
+
+/// `local_force_torque` gives a subtask's local-action network the wrist's force/torque (the
+/// checkpoint's config says so, which is what the runtime reads); without it GraspNeck's has none.
+#[test]
+fn local_force_torque_reaches_the_local_network_config() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, on) in [("plain", false), ("ft", true)] {
+        let mut o = options(&tmp.path().join(name), &[NetworkKind::Local], 1);
+        o.local_force_torque = on;
+        train(&o).unwrap();
+        let cfg: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(tmp.path().join(name).join("models/local/best.json")).unwrap(),
+        )
+        .unwrap();
+        let found = find_key(&cfg, "force_torque");
+        assert_eq!(found, Some(&serde_json::Value::Bool(on)), "{name}: {cfg}");
+    }
+}
+
+fn find_key<'a>(v: &'a serde_json::Value, key: &str) -> Option<&'a serde_json::Value> {
+    match v {
+        serde_json::Value::Object(m) => m.get(key).or_else(|| m.values().find_map(|x| find_key(x, key))),
+        serde_json::Value::Array(a) => a.iter().find_map(|x| find_key(x, key)),
+        _ => None,
+    }
 }

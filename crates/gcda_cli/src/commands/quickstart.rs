@@ -238,6 +238,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
         trajectory_statistics: Default::default(),
         gripper_action: Default::default(),
         gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
+        local_force_torque: false,
         // Without a margin there is no crop to shift (and `gcda train` would warn so).
         augment: gcda_train::AugmentConfig {
             crop_shift_px: if args.subtask.fovea_margin() > 0 {

@@ -111,6 +111,11 @@ pub struct TrainArgs {
     /// away and not the target itself, and answers the mean gaze on an episode's first frame.
     #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32)]
     pub gaze_keypoint_loss: f32,
+    /// Also feed the right wrist's force/torque to the local-action network (as the paper does
+    /// for Peel*, where it is always on). Departs from the paper: for PickCoin, whose grasp
+    /// starts when the fingers meet the table, a contact the F/T feels and the fovea hardly shows.
+    #[arg(long)]
+    pub local_force_torque: bool,
     /// Train without verifying the datasets first. By default every file that `meta/gcda.json`
     /// records is checked against its SHA-256 (--data and --next-data) and a dataset that does not
     /// match is refused: one read of the bytes, the cheapest check that sees a changed value,
@@ -174,6 +179,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
         gaze_keypoint_loss: args.gaze_keypoint_loss,
+        local_force_torque: args.local_force_torque,
     };
     // Options first (cheap), then the datasets' checksums, then the decode.
     gcda_train::check_options(&opts)?;
