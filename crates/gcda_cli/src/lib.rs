@@ -47,3 +47,63 @@ pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
             .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
     })
 }
+
+/// The message `main` prints for `err`: its context chain joined by ": ", leaving out a cause
+/// whose text the level above already quotes (an error type that writes its source into its
+/// own message would otherwise print it twice: `x.json: No such file: No such file`).
+pub fn error_text(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    let mut above = String::new();
+    for cause in err.chain() {
+        let this = cause.to_string();
+        if !above.contains(&this) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&this);
+        }
+        above = this;
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+
+    /// An error that writes its source into its own message, as `#[error("{path}: {source}")]`.
+    #[derive(Debug)]
+    struct Quoting {
+        path: String,
+        source: std::io::Error,
+    }
+
+    impl std::fmt::Display for Quoting {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "{}: {}", self.path, self.source)
+        }
+    }
+
+    impl std::error::Error for Quoting {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.source)
+        }
+    }
+
+    #[test]
+    fn a_cause_the_message_already_quotes_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let err = anyhow::Error::new(Quoting {
+            path: "run/manifest.json".into(),
+            source: io,
+        })
+        .context("training into run");
+        assert_eq!(
+            error_text(&err),
+            "training into run: run/manifest.json: no such file"
+        );
+        // Causes that the message does not quote are all kept.
+        let plain = anyhow::anyhow!("inner").context("middle").context("outer");
+        assert_eq!(error_text(&plain), "outer: middle: inner");
+    }
+}

@@ -56,6 +56,20 @@ fn options_that_cannot_mean_anything_are_refused() {
             "run",
         ]
     };
+    let banana_collect = |subtask| {
+        [
+            "sim",
+            "collect",
+            "--task",
+            "banana",
+            "--subtask",
+            subtask,
+            "--out",
+            "data",
+            "--episodes",
+            "1",
+        ]
+    };
     let cases: Vec<(Vec<&str>, &[&str])> = vec![
         (
             [&collect[..], &["--episodes", "0"]].concat(),
@@ -157,6 +171,55 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--only", "local", "--gaze-shift-px", "8"]].concat(),
             &["gaze_shift_px", "not trained here"],
         ),
+        // Scene options the task's scenes do not read.
+        (
+            [&banana_collect("grasp-banana")[..], &["--object", "memory-card"]].concat(),
+            &["--object memory-card", "`banana` does not read it"],
+        ),
+        (
+            [&banana_collect("grasp-banana")[..], &["--case", "from-left"]].concat(),
+            &["--case", "`grasp-banana` has no hard-to-reach cases"],
+        ),
+        (
+            [&collect[..], &["--episodes", "1", "--banana-seed", "5"]].concat(),
+            &["--banana-seed", "`pick-coin` has no banana"],
+        ),
+        (
+            [&collect[..], &["--episodes", "1", "--concave-left"]].concat(),
+            &["--concave-left", "right hand alone"],
+        ),
+        (
+            [
+                "sim",
+                "collect",
+                "--task",
+                "move-bowl",
+                "--subtask",
+                "move",
+                "--out",
+                "data",
+                "--episodes",
+                "1",
+                "--distractors",
+                "5",
+            ]
+            .to_vec(),
+            &["--distractors", "at most 2"],
+        ),
+        (
+            [
+                "run",
+                "--task",
+                "banana",
+                "--models",
+                "run",
+                "--sim",
+                "--object",
+                "memory-card",
+            ]
+            .to_vec(),
+            &["--object memory-card", "`banana` does not read it"],
+        ),
         // A --next-data path that does not exist, for a subtask that needs one.
         (
             [&banana_train("reach-right")[..], &["--next-data", "no-such-dir"]].concat(),
@@ -229,6 +292,27 @@ fn appends_and_training_inputs_are_checked() {
         &collect("banana", "grasp-banana", "2", "3"),
         &["episode 0", "`pick-coin`", "`grasp-banana`"],
     );
+    // Other scene settings than the dataset's: refused, naming the setting.
+    let mut novel = vec![
+        "sim",
+        "collect",
+        "--task",
+        "pick-coin",
+        "--subtask",
+        "pick-coin",
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--out",
+        "data",
+    ];
+    novel.extend(["--backdrop", "novel"]);
+    refused(&gcda(&novel, dir.path()), &["backdrop known", "backdrop novel"]);
+    // Asking for no more than the dataset holds collects nothing, and says so.
+    let o = collect("pick-coin", "pick-coin", "1", "3");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("nothing collected"), "{}", text(&o));
     let ds = gcda_data::Dataset::open(dir.path().join("data")).unwrap();
     assert_eq!(ds.num_episodes(), 1, "nothing was appended");
 
@@ -254,6 +338,7 @@ fn appends_and_training_inputs_are_checked() {
     std::fs::create_dir(dir.path().join("notes")).unwrap();
     std::fs::write(dir.path().join("notes/todo.txt"), "mine").unwrap();
     refused(&train("notes"), &["notes", "not empty"]);
+    refused(&train("data/meta/run"), &["--out", "inside the dataset"]);
 
     // One flipped byte in a data file: `validate` and `train` both see it.
     let chunk = dir.path().join("data/data/chunk-000");

@@ -302,6 +302,12 @@ pub struct GcdaMeta {
     /// operator looked). 0 (absent in the file): the columns hold the crop itself.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub fovea_margin: u32,
+    /// How the episodes were made: the producer and the settings that shape its scenes (`gcda
+    /// sim collect`'s backdrop, object, distractors, ...; `gcda run --record`'s rollouts). An
+    /// append must bring the same, so one dataset never mixes two scene distributions or
+    /// demonstrations with rollouts. Empty (absent in the file): not recorded, not checked.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub collection: std::collections::BTreeMap<String, String>,
     /// Episodes per data file the writer uses (one flush = one data file).
     pub episodes_per_file: usize,
     /// Frames per parquet row group (random access decodes one row group).

@@ -91,6 +91,8 @@ pub struct DatasetConfig {
     pub preset: Option<String>,
     /// Raw camera resolution the gaze is expressed in, if known.
     pub raw_size: Option<Resolution>,
+    /// How the episodes are made ([`crate::GcdaMeta::collection`]); an append must give the same.
+    pub collection: BTreeMap<String, String>,
 }
 
 impl DatasetConfig {
@@ -109,6 +111,7 @@ impl DatasetConfig {
             fovea_margin: 0,
             preset: Some(preset.name.to_string()),
             raw_size: Some(preset.raw),
+            collection: BTreeMap::new(),
         }
     }
 
@@ -175,6 +178,7 @@ impl DatasetConfig {
             fovea_margin: g.fovea_margin,
             preset: g.preset.clone(),
             raw_size: g.raw_size.map(|[w, h]| Resolution::new(w, h)),
+            collection: g.collection.clone(),
         })
     }
 }
@@ -245,9 +249,14 @@ impl DatasetWriter {
                 .map(|mut d| d.next().is_none())
                 .unwrap_or(false);
             if !empty {
+                let detail = if root.join(col::INFO_PATH).exists() {
+                    "already holds a dataset (append with DatasetWriter::open_append)"
+                } else {
+                    "is a folder that holds files but no dataset (no meta/info.json); choose a new or empty folder"
+                };
                 return Err(DataError::Conflict {
                     path: root,
-                    detail: "already exists (use DatasetWriter::open_append to add episodes)".into(),
+                    detail: detail.into(),
                 });
             }
             std::fs::remove_dir(&root).map_err(|e| DataError::io(&root, "remove empty dir", e))?;
@@ -359,19 +368,57 @@ impl DatasetWriter {
             return Self::create(root, config, options);
         }
         let w = Self::open_append(root, options)?;
-        let same = w.config.image_size == config.image_size
-            && w.config.fovea_size == config.fovea_size
-            && w.config.fovea_margin == config.fovea_margin
-            && w.config.image_kind == config.image_kind
-            && w.config.fps == config.fps;
-        if !same {
+        let e = &w.config;
+        let size =
+            |r: Option<Resolution>| r.map_or("none".to_string(), |r| format!("{}x{}", r.width, r.height));
+        let differ = [
+            ("fps", e.fps.to_string(), config.fps.to_string()),
+            (
+                "image kind",
+                format!("{:?}", e.image_kind),
+                format!("{:?}", config.image_kind),
+            ),
+            (
+                "image size",
+                size(Some(e.image_size)),
+                size(Some(config.image_size)),
+            ),
+            ("fovea size", size(e.fovea_size), size(config.fovea_size)),
+            (
+                "fovea margin",
+                e.fovea_margin.to_string(),
+                config.fovea_margin.to_string(),
+            ),
+        ]
+        .into_iter()
+        .find(|(_, have, want)| have != want);
+        if let Some((field, have, want)) = differ {
             return Err(DataError::Conflict {
                 path: root.into(),
-                detail: format!(
-                    "existing dataset has config {:?}, asked for {:?}",
-                    w.config, config
-                ),
+                detail: format!("cannot append: the dataset's {field} is {have}, this writer's {want}"),
             });
+        }
+        // A dataset that recorded no collection settings (older gcda) is not checked.
+        if !e.collection.is_empty() {
+            let keys: std::collections::BTreeSet<&String> =
+                e.collection.keys().chain(config.collection.keys()).collect();
+            let none = String::from("(unset)");
+            // The producer first: rollouts appended to demonstrations differ in it before anything.
+            let producer = String::from("producer");
+            for k in std::iter::once(&producer).chain(keys.into_iter().filter(|k| **k != "producer")) {
+                let (have, want) = (
+                    e.collection.get(k).unwrap_or(&none),
+                    config.collection.get(k).unwrap_or(&none),
+                );
+                if have != want {
+                    return Err(DataError::Conflict {
+                        path: root.into(),
+                        detail: format!(
+                            "cannot append: its episodes were made with {k} {have}, these with {k} {want} (meta/gcda.json `collection`); one dataset holds one kind of scene"
+                        ),
+                    });
+                }
+            }
         }
         Ok(w)
     }
@@ -875,6 +922,7 @@ impl DatasetWriter {
             raw_size: self.config.raw_size.map(|r| [r.width, r.height]),
             fovea_size: self.config.fovea_size.map(|r| [r.width, r.height]),
             fovea_margin: self.config.fovea_margin,
+            collection: self.config.collection.clone(),
             episodes_per_file: self.options.episodes_per_file,
             rows_per_group: self.options.rows_per_group,
             writer: format!("gcda_data {}", env!("CARGO_PKG_VERSION")),

@@ -326,3 +326,74 @@ fn a_fovea_margin_is_stored_around_the_crop_and_kept_on_append() {
         Err(DataError::Conflict { .. })
     ));
 }
+
+/// The collection settings are stored in `meta/gcda.json`; an append with other settings (or
+/// from another producer: rollouts into demonstrations) is refused naming the setting, and a
+/// dataset that recorded none is not checked.
+#[test]
+fn collection_settings_are_kept_and_checked_on_append() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    let settings = |pairs: &[(&str, &str)]| {
+        let mut c = small_config();
+        c.collection = pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        c
+    };
+    let experts = settings(&[("producer", "experts"), ("backdrop", "known")]);
+    let mut w = gcda_data::DatasetWriter::create(&root, experts.clone(), WriterOptions::default()).unwrap();
+    w.append_episode(&episodes(1, 0).remove(0)).unwrap();
+    w.finish().unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    assert_eq!(ds.gcda_meta().unwrap().collection, experts.collection);
+    assert!(validate(&root).unwrap().gcda_issues.is_empty());
+
+    let refused = |c: gcda_data::DatasetConfig| match gcda_data::DatasetWriter::create_or_append(
+        &root,
+        c,
+        WriterOptions::default(),
+    ) {
+        Err(e @ DataError::Conflict { .. }) => e.to_string(),
+        Err(e) => panic!("expected a conflict, got {e}"),
+        Ok(_) => panic!("appended"),
+    };
+    let e = refused(settings(&[("producer", "experts"), ("backdrop", "novel")]));
+    assert!(
+        e.contains("backdrop known") && e.contains("backdrop novel"),
+        "{e}"
+    );
+    // The producer is named first, whatever else differs.
+    let e = refused(settings(&[("producer", "rollouts")]));
+    assert!(
+        e.contains("producer experts") && e.contains("producer rollouts"),
+        "{e}"
+    );
+    let mut w = gcda_data::DatasetWriter::create_or_append(&root, experts, WriterOptions::default()).unwrap();
+    w.append_episode(&episodes(2, 1).remove(1)).unwrap();
+    w.finish().unwrap();
+    assert_eq!(Dataset::open(&root).unwrap().num_episodes(), 2);
+
+    // A dataset without recorded settings is appended to unchecked, and stays without.
+    let bare = tmp.path().join("bare");
+    let mut w = gcda_data::DatasetWriter::create(&bare, small_config(), WriterOptions::default()).unwrap();
+    w.append_episode(&episodes(1, 0).remove(0)).unwrap();
+    w.finish().unwrap();
+    let mut w = gcda_data::DatasetWriter::create_or_append(
+        &bare,
+        settings(&[("producer", "experts")]),
+        WriterOptions::default(),
+    )
+    .unwrap();
+    w.append_episode(&episodes(2, 1).remove(1)).unwrap();
+    w.finish().unwrap();
+    assert!(
+        Dataset::open(&bare)
+            .unwrap()
+            .gcda_meta()
+            .unwrap()
+            .collection
+            .is_empty()
+    );
+}

@@ -67,6 +67,26 @@ impl RunDir {
                 "this is a dataset directory, not a run directory; choose another --out",
             );
         }
+        // Inside a dataset (`--out DATA/meta/run`), a run would be copied, validated and
+        // checksummed as part of the data.
+        let absolute = std::path::absolute(root).unwrap_or_else(|_| root.to_path_buf());
+        if let Some(ds) = absolute
+            .ancestors()
+            .skip(1)
+            .find(|a| a.join("meta").join("info.json").is_file())
+        {
+            return Err(TrainError::Invalid {
+                path: root.to_path_buf(),
+                field: "--out".into(),
+                message: format!(
+                    "lies inside the dataset {}; choose a folder outside it",
+                    ds.display()
+                ),
+            });
+        }
+        if root.is_file() {
+            return refuse("--out", "is a file; choose a new or empty folder");
+        }
         if root.exists() {
             let mut entries = std::fs::read_dir(root).map_err(io(root))?;
             if entries.next().is_some() {

@@ -62,6 +62,7 @@ impl ConsecutiveTrial {
 /// Runs `gcda sim consecutive`.
 pub fn run(args: &ConsecutiveArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = CollectConfig::new(args.preset.preset());
+    args.scene.check(gcda_types::TaskId::Banana)?;
     args.scene.apply(&mut cfg);
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -17,7 +17,7 @@ use gcda_types::{
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::cell::RefCell;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::rc::Rc;
 
@@ -291,12 +291,16 @@ pub fn closed_loop_trials(
     } = *options;
     let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
     controller.check(&subtasks)?;
+    scene.check(task)?;
     let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
     let mut writer = match record {
         Some(dir) => Some(
             DatasetWriter::create_or_append(
                 dir,
-                DatasetConfig::from_preset(preset, ImageKind::Global, true),
+                DatasetConfig {
+                    collection: scene.recording_settings(),
+                    ..DatasetConfig::from_preset(preset, ImageKind::Global, true)
+                },
                 WriterOptions::default(),
             )
             .with_context(|| format!("opening {} to record the rollouts", dir.display()))?,
@@ -576,8 +580,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     if !args.sim {
         bail!("`gcda run` drives the built-in simulator (--sim); a real robot connects to `gcda serve`");
     }
+    args.scene.check(args.task)?;
     if let Some(path) = &args.rrd {
         super::rrd::check_available(path)?;
+    }
+    // Where the results go is checked before the trials run, not after.
+    if let Some(dir) = args
+        .json
+        .as_deref()
+        .and_then(Path::parent)
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("--json: creating {}", dir.display()))?;
     }
     let device = gcda_nn::cpu_device();
     let mut provider = TrainedProvider::load_for(&args.models, &args.preset.preset(), &device)
@@ -653,7 +667,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(path) = &args.json {
         let json = serde_json::to_vec_pretty(&trials)?;
-        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+        gcda_nn::checkpoint::write_atomic(path, &json)
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

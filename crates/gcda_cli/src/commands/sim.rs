@@ -76,6 +76,36 @@ pub struct SceneArgs {
 }
 
 impl SceneArgs {
+    /// Refuses an option that `task`'s scenes do not read, so that no run believes it used a
+    /// memory card or concave pads it never had.
+    pub fn check(&self, task: TaskId) -> anyhow::Result<()> {
+        if self.object != ObjectArg::Coin && task != TaskId::PickCoin {
+            bail!(
+                "--object {}: only `pick-coin` has an object to choose; `{task}` does not read it",
+                self.object.name()
+            );
+        }
+        if self.concave_left && task == TaskId::PickCoin {
+            bail!("--concave-left: `pick-coin` uses the right hand alone; the left hand's pads play no part");
+        }
+        Ok(())
+    }
+
+    /// The collection settings of a `gcda run --record` recording of these scenes
+    /// (`meta/gcda.json`'s `collection`): rollouts are never appended to demonstrations, nor to
+    /// rollouts of other scenes.
+    pub fn recording_settings(&self) -> std::collections::BTreeMap<String, String> {
+        [
+            ("producer", "gcda run --record".to_string()),
+            ("backdrop", self.backdrop.name().into()),
+            ("object", self.object.name().into()),
+            ("concave-left", self.concave_left.to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
+
     /// Writes the options into a collection config.
     pub fn apply(&self, cfg: &mut CollectConfig) {
         cfg.task.backdrop = match self.backdrop {
@@ -110,6 +140,24 @@ pub enum ObjectArg {
     Coin,
     /// An SD memory card (novel).
     MemoryCard,
+}
+
+impl BackdropArg {
+    fn name(self) -> &'static str {
+        match self {
+            BackdropArg::Known => "known",
+            BackdropArg::Novel => "novel",
+        }
+    }
+}
+
+impl ObjectArg {
+    fn name(self) -> &'static str {
+        match self {
+            ObjectArg::Coin => "coin",
+            ObjectArg::MemoryCard => "memory-card",
+        }
+    }
 }
 
 /// `gcda sim` subcommands.
@@ -151,8 +199,9 @@ pub enum SimCommand {
         banana_seed: Option<u64>,
         /// Distractor objects per scene: `N` or `MIN-MAX` (at most 7, the paper's robustness
         /// experiments), drawn per episode.
-        #[arg(long, default_value = "0-3", value_parser = parse_distractors)]
-        distractors: [usize; 2],
+        /// [default: 0-3; move-bowl at most 2]
+        #[arg(long, value_parser = parse_distractors)]
+        distractors: Option<[usize; 2]>,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move
         /// the crop the way the predicted gaze's error moves it at run time (`gcda train
         /// --crop-shift-px`). 0: the crop alone. Appending to a dataset needs its margin.
@@ -243,13 +292,36 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             fovea_margin,
             scene,
         } => {
+            scene.check(*task)?;
+            if *case != CaseArg::Normal && !subtask.spec().has_hard_to_reach_cases {
+                bail!("--case: `{subtask}` has no hard-to-reach cases (only reach-right and reach-left)");
+            }
+            if banana_seed.is_some() && *task != TaskId::Banana {
+                bail!("--banana-seed: `{task}` has no banana");
+            }
             let mut cfg = CollectConfig::new(preset.preset());
             cfg.fovea_margin = *fovea_margin;
             scene.apply(&mut cfg);
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
-            cfg.task.distractors = *distractors;
+            if let Some(d) = distractors {
+                if *task == TaskId::MoveBowl && d[1] > 2 {
+                    bail!(
+                        "--distractors: `move-bowl` places at most 2 (they must stay off the carry path), asked for up to {}",
+                        d[1]
+                    );
+                }
+                cfg.task.distractors = *d;
+            }
             let report = collect(*task, *subtask, *episodes, *seed, &cfg, out, true)?;
+            if report.new == 0 {
+                println!(
+                    "{}: already holds {} episodes (asked for {episodes}); nothing collected",
+                    out.display(),
+                    report.total
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             println!(
                 "{}: {} episodes ({} new), expert success {:.0}% (score > 0.5), mean score {:.3}{}",
                 out.display(),
@@ -350,6 +422,7 @@ pub fn collect(
     }
     let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
     config.fovea_margin = cfg.fovea_margin;
+    config.collection = collection_settings(cfg);
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
@@ -390,6 +463,32 @@ pub fn collect(
         scores: report.scores,
         refused_ticks: report.refused_ticks,
     })
+}
+
+/// The settings of `cfg` that shape the scenes (all but the hard-to-reach case, which one dataset
+/// may mix), as recorded in `meta/gcda.json`'s `collection`: an append with other settings is
+/// refused.
+pub fn collection_settings(cfg: &CollectConfig) -> std::collections::BTreeMap<String, String> {
+    let t = &cfg.task;
+    let concave = t.world.gripper.left == gcda_sim::world::GripperConfig::concave_left();
+    [
+        ("producer", "gcda sim collect".to_string()),
+        ("backdrop", format!("{:?}", t.backdrop).to_lowercase()),
+        ("object", format!("{:?}", t.thin).to_lowercase()),
+        ("concave-left", concave.to_string()),
+        (
+            "distractors",
+            format!("{}-{}", t.distractors[0], t.distractors[1]),
+        ),
+        (
+            "banana-seed",
+            t.banana_seed
+                .map_or_else(|| "per episode".to_string(), |s| s.to_string()),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }
 
 /// Refuses to append to `out` unless every episode in it is a demonstration of `subtask` of
@@ -436,6 +535,7 @@ pub fn render_scene(
     out: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    scene.check(task)?;
     let mut cfg = CollectConfig::new(preset);
     scene.apply(&mut cfg);
     let views = gcda_sim::collect::scene_views(task, subtask, seed, &cfg)?;

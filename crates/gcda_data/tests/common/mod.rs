@@ -26,6 +26,7 @@ pub fn small_config() -> DatasetConfig {
         fovea_margin: 0,
         preset: None,
         raw_size: Some(s.raw),
+        collection: Default::default(),
     }
 }
 
