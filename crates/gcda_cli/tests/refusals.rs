@@ -171,6 +171,19 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--only", "local", "--gaze-shift-px", "8"]].concat(),
             &["gaze_shift_px", "not trained here"],
         ),
+        (
+            [
+                "serve",
+                "--task",
+                "banana",
+                "--models",
+                "run",
+                "--stream-idle-timeout-s",
+                "0",
+            ]
+            .to_vec(),
+            &["--stream-idle-timeout-s", "must be above 0"],
+        ),
         // Scene options the task's scenes do not read.
         (
             [&banana_collect("grasp-banana")[..], &["--object", "memory-card"]].concat(),

@@ -14,7 +14,9 @@
 //!   [`serve`] and [`serve_with_listener`] refuse a weaker one with [`ServeError::WeakToken`].
 //! - At most [`ServerConfig::max_streams`] `Control` streams run at once (default
 //!   [`DEFAULT_MAX_STREAMS`]; each holds its own copy of the networks); more get
-//!   `RESOURCE_EXHAUSTED`.
+//!   `RESOURCE_EXHAUSTED`. A stream that sends no observation for
+//!   [`ServerConfig::stream_idle_timeout`] (default [`DEFAULT_STREAM_IDLE_TIMEOUT`], a minute) is
+//!   ended with `DEADLINE_EXCEEDED`, so a silent client cannot hold a slot.
 //! - Messages over [`ServerConfig::max_message_bytes`] (8 MiB default) get `OUT_OF_RANGE` (tonic's
 //!   decode limit); malformed observations get `INVALID_ARGUMENT` naming the field, with any client
 //!   text repeated in it cut to 64 characters; a measured state with NaN gets a hold with the event
@@ -34,6 +36,6 @@ pub mod proto {
 
 pub use client::{RemoteRun, run_remote};
 pub use service::{
-    DEFAULT_MAX_STREAMS, MIN_TOKEN_LEN, ProviderFactory, ServeError, ServerConfig, serve,
-    serve_with_listener, validate_token,
+    DEFAULT_MAX_STREAMS, DEFAULT_STREAM_IDLE_TIMEOUT, MIN_TOKEN_LEN, ProviderFactory, ServeError,
+    ServerConfig, serve, serve_with_listener, validate_token,
 };

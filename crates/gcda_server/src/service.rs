@@ -47,10 +47,19 @@ pub struct ServerConfig {
     /// stream holds its own copy of the networks and a thread, so this bounds the server's memory;
     /// a stream over the limit is refused with `RESOURCE_EXHAUSTED`.
     pub max_streams: usize,
+    /// A `Control` stream on which no observation arrives for this long is ended with
+    /// `DEADLINE_EXCEEDED` and its slot freed (default [`DEFAULT_STREAM_IDLE_TIMEOUT`]): a client
+    /// that keeps its connection alive but sends nothing is not controlling a robot, and must not
+    /// hold one of the [`ServerConfig::max_streams`] slots for ever.
+    pub stream_idle_timeout: Duration,
 }
 
 /// Default of [`ServerConfig::max_streams`].
 pub const DEFAULT_MAX_STREAMS: usize = 4;
+
+/// Default of [`ServerConfig::stream_idle_timeout`]: a minute, 300 ticks of the 5 Hz loop (a robot
+/// pausing between subtasks or bananas keeps its stream only if it keeps sending).
+pub const DEFAULT_STREAM_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// Shortest accepted token, in characters.
 pub const MIN_TOKEN_LEN: usize = 16;
@@ -74,6 +83,7 @@ impl ServerConfig {
             token: None,
             max_message_bytes: 8 << 20,
             max_streams: DEFAULT_MAX_STREAMS,
+            stream_idle_timeout: DEFAULT_STREAM_IDLE_TIMEOUT,
         }
     }
 
@@ -246,8 +256,18 @@ impl policy_server::Policy for Service {
         tokio::task::spawn_blocking(move || {
             let _permit = permit;
             let mut ctl = TaskController::with_subtasks(cfg.subtasks.clone(), cfg.controller, cfg.push);
+            let idle = cfg.stream_idle_timeout;
             loop {
-                let msg = match handle.block_on(inbound.message()) {
+                let next = handle.block_on(tokio::time::timeout(idle, inbound.message()));
+                let Ok(next) = next else {
+                    tracing::warn!(?idle, "control stream idle: ended");
+                    let _ = handle.block_on(tx.send(Err(Status::deadline_exceeded(format!(
+                        "no observation for {:.1} s (stream_idle_timeout): stream ended, its slot freed",
+                        idle.as_secs_f64()
+                    )))));
+                    break;
+                };
+                let msg = match next {
                     Ok(Some(m)) => m,
                     Ok(None) => break, // the client closed the stream
                     Err(status) => {

@@ -220,3 +220,51 @@ fn long_client_text_is_not_echoed_in_full() {
         assert!(msg.contains("…\" (10000 bytes)"), "{msg}");
     });
 }
+
+/// A stream that stops sending is ended with `DEADLINE_EXCEEDED` after the idle timeout, and its
+/// slot serves the next client.
+#[test]
+fn a_silent_stream_is_ended_and_its_slot_freed() {
+    let mut robot = PointRobot::new(0.0);
+    let mut cfg = config();
+    cfg.max_streams = 1;
+    cfg.stream_idle_timeout = Duration::from_millis(300);
+    let (rt, addr) = start(cfg, robot.seen.clone());
+    let obs = observation(&mut robot);
+    rt.block_on(async {
+        let url = format!("http://{addr}");
+        let mut client = PolicyClient::connect(url.clone()).await.unwrap();
+        // One observation, then silence with the stream (and the connection) kept open.
+        let (tx, rx) = mpsc::channel(4);
+        tx.send(obs.clone()).await.unwrap();
+        let mut replies = client
+            .control(ReceiverStream::new(rx))
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(replies.message().await.unwrap().is_some());
+        let started = Instant::now();
+        let err = replies.message().await.unwrap_err();
+        assert_eq!(err.code(), tonic::Code::DeadlineExceeded, "{err}");
+        assert!(err.message().contains("stream_idle_timeout"), "{}", err.message());
+        assert!(
+            started.elapsed() >= Duration::from_millis(250),
+            "{:?}",
+            started.elapsed()
+        );
+        // The slot is free again (the sender is still held open).
+        let mut other = PolicyClient::connect(url).await.unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut replies = loop {
+            match other.control(tokio_stream::iter(vec![obs.clone()])).await {
+                Ok(r) => break r.into_inner(),
+                Err(e) if e.code() == tonic::Code::ResourceExhausted && Instant::now() < deadline => {
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                Err(e) => panic!("the idle stream's slot was not freed: {e}"),
+            }
+        };
+        assert!(replies.message().await.unwrap().is_some());
+        drop(tx);
+    });
+}

@@ -35,6 +35,11 @@ pub struct ServeArgs {
     /// networks, so this bounds the server's memory. Further streams get RESOURCE_EXHAUSTED.
     #[arg(long, default_value_t = DEFAULT_MAX_STREAMS, value_parser = parse_max_streams)]
     pub max_streams: usize,
+    /// End a Control stream that sends no observation for this many seconds (above 0), freeing
+    /// its slot: a client that keeps its connection open but sends nothing is not controlling a
+    /// robot (the loop sends 5 per second).
+    #[arg(long, default_value_t = gcda_server::DEFAULT_STREAM_IDLE_TIMEOUT.as_secs_f64(), value_parser = parse_idle_s)]
+    pub stream_idle_timeout_s: f64,
     /// Camera preset of the robot's images.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
@@ -51,6 +56,14 @@ fn parse_max_streams(s: &str) -> Result<usize, String> {
     }
 }
 
+fn parse_idle_s(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 86_400.0 => Ok(v),
+        Ok(v) => Err(format!("{v}: must be above 0 and at most 86400 (a day)")),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// Runs `gcda serve` until killed.
 pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let mut config = ServerConfig::new(
@@ -60,6 +73,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     );
     config.token = args.token.clone();
     config.max_streams = args.max_streams;
+    config.stream_idle_timeout = std::time::Duration::from_secs_f64(args.stream_idle_timeout_s);
     // A weak token, an open address without one or no streams at all: refuse before the (slow)
     // model loading, with the server's own rules.
     config.check(args.listen)?;
