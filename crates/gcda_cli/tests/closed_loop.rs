@@ -175,6 +175,38 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
         assert!(ep.frames.iter().all(|f| f.fovea.is_some()));
     }
 
+    // Rollouts are never appended to demonstrations: a dataset of `gcda sim collect` refuses them,
+    // naming both producers, and keeps its one episode.
+    let demos = tmp.path().join("demos");
+    let mut cfg = CollectConfig::new(VisionPreset::SIM);
+    cfg.task.distractors = [0, 0];
+    gcda_cli::commands::sim::collect(TaskId::PickCoin, SubtaskId::PickCoin, 1, 3, &cfg, &demos, false)
+        .unwrap();
+    let e = closed_loop_trials(
+        TaskId::PickCoin,
+        &mut provider,
+        &TrialOptions {
+            record: Some(&demos),
+            ..coin_trials()
+        },
+    )
+    .unwrap_err();
+    let e = format!("{e:#}");
+    assert!(
+        e.contains("producer gcda sim collect") && e.contains("gcda run --record"),
+        "{e}"
+    );
+    assert_eq!(gcda_data::Dataset::open(&demos).unwrap().num_episodes(), 1);
+
+    // A network that policy.json lists but whose folder is gone is named as missing.
+    let gutted = tmp.path().join("gutted");
+    copy_dir(&run, &gutted);
+    std::fs::remove_dir_all(gutted.join("models/local")).unwrap();
+    let e = TrainedProvider::load(std::slice::from_ref(&gutted), &device)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("network `local`") && e.contains("is missing"), "{e}");
+
     // `gcda run --oracle-gaze --trace`: the fovea follows the synthetic operator's gaze on the
     // coin (its fixation offsets are 1% of the width, ~5 px here), while the tiny gaze predictor
     // trained for one epoch is far off; the trace records both distances per tick.
@@ -307,4 +339,17 @@ fn a_run_without_policy_json_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let e = TrainedProvider::load(&[tmp.path().to_path_buf()], &gcda_nn::cpu_device()).unwrap_err();
     assert!(e.to_string().contains("policy.json"), "{e}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
 }

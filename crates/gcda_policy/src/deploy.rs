@@ -66,10 +66,16 @@ fn load_net(
 ) -> Result<Net, LoadError> {
     let weights = best_weights(run, name);
     if !weights.is_file() {
-        return Err(load_err(
-            &weights,
-            format!("network `{name}` has no best checkpoint: its training has not finished an epoch"),
-        ));
+        let dir = weights.parent().unwrap_or(run);
+        let why = if dir.is_dir() {
+            format!("network `{name}` has no best checkpoint: its training has not finished an epoch")
+        } else {
+            format!(
+                "policy.json lists network `{name}`, but its folder {} is missing",
+                dir.display()
+            )
+        };
+        return Err(load_err(&weights, why));
     }
     let wrap = |e: gcda_nn::NnError| load_err(&weights, e.to_string());
     // Config errors name the config file; `validate` runs before `init` allocates anything.
