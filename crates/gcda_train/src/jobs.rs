@@ -555,6 +555,29 @@ impl Job for LocalJob {
 pub struct ClassifierJob {
     /// Network config.
     pub cfg: ConvClassifierConfig,
+    /// Also report where the runtime's latch would switch (the ATC): per validation episode, the
+    /// first frame whose prediction differs from the episode's first label, against the first
+    /// frame whose label does (`switch_tick_error`: mean absolute difference in ticks;
+    /// `switch_tick_bias`: mean signed difference, negative when the classifier switches early).
+    /// Accuracy averages over frames; a single early frame switches the paper's latch for good.
+    pub latch_metrics: bool,
+}
+
+/// `switch_tick_error` and `switch_tick_bias` of [`ClassifierJob::latch_metrics`] from
+/// `(episode key, frame, predicted, label)` rows in any order.
+fn latch_switch_ticks(rows: &mut [(usize, usize, usize, usize)], m: &mut Mean) {
+    rows.sort_unstable();
+    for ep in rows.chunk_by(|a, b| a.0 == b.0) {
+        let initial = ep[0].3;
+        let end = ep[ep.len() - 1].1 + 1;
+        let first = |pick: fn(&(usize, usize, usize, usize)) -> usize| {
+            ep.iter().find(|r| pick(r) != initial).map_or(end, |r| r.1)
+        };
+        let (pred, label) = (first(|r| r.2), first(|r| r.3));
+        let d = pred as f64 - label as f64;
+        m.add("switch_tick_error", d.abs(), 1.0);
+        m.add("switch_tick_bias", d, 1.0);
+    }
 }
 
 impl ClassifierJob {
@@ -588,11 +611,12 @@ impl Job for ClassifierJob {
     fn evaluate(&self, model: &ConvClassifier, batches: &[HostBatch], device: &Device) -> Result<Metrics> {
         let mut m = Mean::new();
         let k = self.cfg.n_classes;
+        let mut latch = Vec::new();
         for b in batches {
             let (logits, loss) = self.run(model, b, device)?;
             m.add("loss", scalar(loss)?, b.len() as f64);
             let l = to_vec("logits", logits).map_err(nn)?;
-            for (row, &label) in l.chunks(k).zip(&b.labels) {
+            for (i, (row, &label)) in l.chunks(k).zip(&b.labels).enumerate() {
                 let arg = row
                     .iter()
                     .enumerate()
@@ -602,8 +626,46 @@ impl Job for ClassifierJob {
                     )
                     .0;
                 m.add("accuracy", if arg == label { 1.0 } else { 0.0 }, 1.0);
+                if self.latch_metrics {
+                    // An episode's samples are contiguous, so `index - t` names its episode.
+                    let (item, t) = (&b.items[i], b.frames[i]);
+                    let episode = item.index.saturating_sub(t) * 2 + item.source;
+                    latch.push((episode, t, arg, label));
+                }
             }
         }
+        if self.latch_metrics {
+            latch_switch_ticks(&mut latch, &mut m);
+        }
         Ok(m.finish())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Mean, latch_switch_ticks};
+
+    #[test]
+    fn the_latch_switch_is_the_first_prediction_that_differs_from_the_start_label() {
+        // (episode, frame, predicted, label). Episode 0 (G->L): labels switch at 3, the
+        // classifier at 1 (early, though 4 of 5 frames are right). Episode 1 (L->G): labels
+        // switch at 2, the classifier never does: it counts as the episode's end (frame 4).
+        let mut rows = vec![
+            (0, 4, 1, 1),
+            (0, 0, 0, 0),
+            (0, 1, 1, 0),
+            (0, 2, 0, 0),
+            (0, 3, 1, 1),
+            (7, 0, 1, 1),
+            (7, 1, 1, 1),
+            (7, 2, 1, 0),
+            (7, 3, 1, 0),
+        ];
+        let mut m = Mean::new();
+        latch_switch_ticks(&mut rows, &mut m);
+        let m = m.finish();
+        let get = |k| m.iter().find(|(n, _)| *n == k).unwrap().1;
+        assert_eq!(get("switch_tick_error"), (2.0 + 2.0) / 2.0);
+        assert_eq!(get("switch_tick_bias"), (-2.0 + 2.0) / 2.0);
     }
 }
