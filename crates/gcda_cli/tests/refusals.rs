@@ -92,6 +92,18 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--lr-scale", "above 0"],
         ),
         (
+            [&train[..], &["--lr-scale", "-1"]].concat(),
+            &["--lr-scale", "above 0"],
+        ),
+        (
+            [&train[..], &["--gaze-keypoint-loss", "-1"]].concat(),
+            &["--gaze-keypoint-loss", "at least 0"],
+        ),
+        (
+            [&run[..], &["--close-at", "-0.5"]].concat(),
+            &["--close-at", "must lie in (0, 1]"],
+        ),
+        (
             [&train[..], &["--gaze-keypoint-loss=-1"]].concat(),
             &["--gaze-keypoint-loss", "at least 0"],
         ),

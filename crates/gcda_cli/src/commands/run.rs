@@ -94,7 +94,7 @@ pub struct ControllerArgs {
     /// Send the effective arm's gripper fully closed once its command reaches this value (above
     /// 0, at most 1; `gcda_runtime::ControllerConfig::close_at`). Unset: the command as the
     /// networks give it (the paper).
-    #[arg(long, value_parser = parse_close_at)]
+    #[arg(long, value_parser = parse_close_at, allow_negative_numbers = true)]
     pub close_at: Option<f32>,
     /// Consecutive ATC outputs that switch global <-> local (`gcda_runtime::ActionTypeLatch`).
     /// Default 1: the first differing output switches and latches (the paper).

@@ -38,7 +38,7 @@ pub struct ServeArgs {
     /// End a Control stream that sends no observation for this many seconds (above 0), freeing
     /// its slot: a client that keeps its connection open but sends nothing is not controlling a
     /// robot (the loop sends 5 per second).
-    #[arg(long, default_value_t = gcda_server::DEFAULT_STREAM_IDLE_TIMEOUT.as_secs_f64(), value_parser = parse_idle_s)]
+    #[arg(long, default_value_t = gcda_server::DEFAULT_STREAM_IDLE_TIMEOUT.as_secs_f64(), value_parser = parse_idle_s, allow_negative_numbers = true)]
     pub stream_idle_timeout_s: f64,
     /// Camera preset of the robot's images.
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]

@@ -71,7 +71,7 @@ pub struct TrainArgs {
     pub epochs: Option<usize>,
     /// Multiplies the preset's learning rates (above 0; paper: 1e-5 action networks and
     /// classifiers, 1e-4 gaze; sim: 1e-3 for all).
-    #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::parse_positive, allow_negative_numbers = true)]
     pub lr_scale: f64,
     /// Statistics the global network's goal target is normalised with: `goal-frames` (the
     /// goals' own spread, so a few millimetres of grasp height weigh in the loss) or `all-frames`
@@ -109,7 +109,7 @@ pub struct TrainArgs {
     /// that pulls the softmax of its first two feature points onto the recorded left and right
     /// gaze. Without it (0, the paper's loss) the predictor learns the cues that late frames give
     /// away and not the target itself, and answers the mean gaze on an episode's first frame.
-    #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32)]
+    #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32, allow_negative_numbers = true)]
     pub gaze_keypoint_loss: f32,
     /// Also feed the right wrist's force/torque to the local-action network (as the paper does
     /// for Peel*, where it is always on). Departs from the paper: for PickCoin, whose grasp
