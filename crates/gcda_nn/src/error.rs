@@ -107,3 +107,21 @@ pub enum NnError {
         message: String,
     },
 }
+
+impl NnError {
+    /// A config error of a sub-config, named by where it sits in its parent: the field
+    /// `transformer.d_ff` of the parent's `state_transformer` becomes `state_transformer.d_ff`,
+    /// the JSON path in the config file. Other errors are returned as they are.
+    pub fn within(self, at: &str) -> Self {
+        match self {
+            NnError::Config { field, reason } => {
+                let rest = field.split_once('.').map_or(field.as_str(), |(_, r)| r);
+                NnError::Config {
+                    field: format!("{at}.{rest}"),
+                    reason,
+                }
+            }
+            other => other,
+        }
+    }
+}

@@ -114,7 +114,8 @@ impl ConvClassifierConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
-        crate::common::VisionConfig::Foveated(self.resnet.clone()).validate("ConvClassifierConfig")?;
+        crate::common::VisionConfig::Foveated(self.resnet.clone())
+            .validate("ConvClassifierConfig", "resnet")?;
         crate::common::check_image_wh("ConvClassifierConfig", "fovea_wh", self.fovea_wh)?;
         if self.n_classes < 2 || self.n_classes > MAX_CLASSES {
             return Err(PolicyError::Config {

@@ -269,7 +269,8 @@ impl GazePredictorConfig {
                 reason: format!("{} > {MAX_MODE_ITERS}", self.mode_iters),
             });
         }
-        crate::common::VisionConfig::Global(self.encoder.clone()).validate("GazePredictorConfig")?;
+        crate::common::VisionConfig::Global(self.encoder.clone())
+            .validate("GazePredictorConfig", "encoder")?;
         self.mdn().validate()?;
         if let Some(w) = &self.whitening {
             w.validate()?;

@@ -222,7 +222,7 @@ impl GlobalActionConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
-        self.vision.validate("GlobalActionConfig")?;
+        self.vision.validate("GlobalActionConfig", "vision")?;
         let bad = |field, reason: String| {
             Err(PolicyError::Config {
                 network: "GlobalActionConfig",
@@ -247,13 +247,13 @@ impl GlobalActionConfig {
                 ),
             );
         }
-        for t in [
-            &self.state_transformer,
-            &self.goal_transformer,
-            &self.trajectory_transformer,
-            &self.reactive_transformer,
+        for (at, t) in [
+            ("state_transformer", &self.state_transformer),
+            ("goal_transformer", &self.goal_transformer),
+            ("trajectory_transformer", &self.trajectory_transformer),
+            ("reactive_transformer", &self.reactive_transformer),
         ] {
-            t.validate()?;
+            t.validate().map_err(|e| e.within(at))?;
         }
         self.mlp.config(1, 1).validate()?;
         Ok(())

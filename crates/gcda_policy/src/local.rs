@@ -122,7 +122,7 @@ impl LocalActionConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
-        crate::common::VisionConfig::Foveated(self.resnet.clone()).validate("LocalActionConfig")?;
+        crate::common::VisionConfig::Foveated(self.resnet.clone()).validate("LocalActionConfig", "resnet")?;
         crate::common::check_image_wh("LocalActionConfig", "fovea_wh", self.fovea_wh)?;
         if self.n_tokens() > 0 {
             self.transformer.validate()?;

@@ -525,3 +525,24 @@ fn presets_build_and_validate() {
     // Building a sim network is cheap enough to do here.
     assert!(LocalActionConfig::sim().init(&device).unwrap().num_params() > 10_000);
 }
+
+/// A bad value in a sub-config is named by its path in the network's config file (the
+/// `vision.foveated` encoder, the `state_transformer`), not by the sub-config's own name.
+#[test]
+fn config_errors_name_the_json_path() {
+    let mut g = Method::GcDa.global_config(Preset::Sim);
+    g.state_transformer.d_ff = 1_000_000_000;
+    let e = g.validate().unwrap_err().to_string();
+    assert!(e.contains("state_transformer.d_ff"), "{e}");
+    let mut g = Method::GcDa.global_config(Preset::Sim);
+    match &mut g.vision {
+        gcda_policy::common::VisionConfig::Foveated(c) => c.blocks[1].channels = 1_000_000_000,
+        gcda_policy::common::VisionConfig::Global(_) => panic!("GC-DA's global network is foveated"),
+    }
+    let e = g.validate().unwrap_err().to_string();
+    assert!(e.contains("vision.foveated.blocks[1].channels"), "{e}");
+    let mut l = LocalActionConfig::sim();
+    l.resnet.blocks[0].stride = 1000;
+    let e = l.validate().unwrap_err().to_string();
+    assert!(e.contains("resnet.blocks[0].stride"), "{e}");
+}
