@@ -53,6 +53,13 @@ impl Default for SafetyConfig {
     }
 }
 
+/// A gripper command outside its range by at most this much (of a 0-1 range) is clamped without a
+/// [`SafetyEvent`]: a closed gripper that a network's gripper delta keeps closing, or an open one
+/// it regresses to -2e-6, saturates on every tick, and an event per tick would bury the ones that
+/// matter (measured: PickCoin's trials reported 124-273 events each, every one a clamp of under
+/// 0.07). A larger overshoot (a command of 1.7) is still reported.
+pub const GRIPPER_REPORT_TOLERANCE: f32 = 0.1;
+
 /// One intervention of the safety filter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -94,7 +101,8 @@ pub enum SafetyEvent {
         /// The limit, radians.
         limit_rad: f32,
     },
-    /// The gripper command was outside its range and was clamped.
+    /// The gripper command was outside its range by more than [`GRIPPER_REPORT_TOLERANCE`] and
+    /// was clamped (a smaller overshoot is clamped without an event).
     GripperClamped {
         /// Which arm.
         arm: ArmSide,
@@ -223,14 +231,15 @@ impl SafetyFilter {
         let mut out = current.apply(&step);
         let g = out.gripper;
         let gc = g.clamp(c.gripper_range[0], c.gripper_range[1]);
-        if gc != g {
+        // Clamped always; reported only past the tolerance (saturation is not an event).
+        if (gc - g).abs() > GRIPPER_REPORT_TOLERANCE {
             events.push(SafetyEvent::GripperClamped {
                 arm,
                 requested: g,
                 bound: gc,
             });
-            out.gripper = gc;
         }
+        out.gripper = gc;
         out
     }
 }
@@ -322,6 +331,21 @@ mod tests {
             "gripper_clamped",
         ] {
             assert!(kinds.iter().any(|v| v == k), "{k} missing in {kinds:?}");
+        }
+    }
+
+    #[test]
+    fn a_saturated_gripper_is_clamped_without_an_event() {
+        let f = SafetyFilter::new(SafetyConfig::default());
+        for (g, want) in [(1.05_f32, 1.0_f32), (-2e-6, 0.0)] {
+            let mut target = state_at(0.0);
+            target.right.gripper = g;
+            let (cmd, ev) = f.filter(&state_at(0.0), &Command::PoseTarget(target));
+            let Command::PoseTarget(out) = cmd else {
+                panic!("kind changed")
+            };
+            assert_eq!(out.right.gripper, want);
+            assert!(ev.is_empty(), "{g}: {ev:?}");
         }
     }
 }
