@@ -199,12 +199,12 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     assert_eq!(gcda_data::Dataset::open(&demos).unwrap().num_episodes(), 1);
 
     // A network that policy.json lists but whose folder is gone is named as missing.
-    let gutted = tmp.path().join("gutted");
-    copy_dir(&run, &gutted);
-    std::fs::remove_dir_all(gutted.join("models/local")).unwrap();
-    let e = TrainedProvider::load(std::slice::from_ref(&gutted), &device)
+    let (local, aside) = (run.join("models/local"), tmp.path().join("local-aside"));
+    std::fs::rename(&local, &aside).unwrap();
+    let e = TrainedProvider::load(std::slice::from_ref(&run), &device)
         .unwrap_err()
         .to_string();
+    std::fs::rename(&aside, &local).unwrap();
     assert!(e.contains("network `local`") && e.contains("is missing"), "{e}");
 
     // `gcda run --oracle-gaze --trace`: the fovea follows the synthetic operator's gaze on the
@@ -339,17 +339,4 @@ fn a_run_without_policy_json_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let e = TrainedProvider::load(&[tmp.path().to_path_buf()], &gcda_nn::cpu_device()).unwrap_err();
     assert!(e.to_string().contains("policy.json"), "{e}");
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
 }

@@ -284,24 +284,25 @@ fn tasks_into_a_closed_pipe_exits_quietly() {
 #[test]
 fn appends_and_training_inputs_are_checked() {
     let dir = tempfile::tempdir().unwrap();
+    let collect_with = |task: &str, subtask: &str, episodes: &str, seed: &str, extra: &[&str]| {
+        let base = [
+            "sim",
+            "collect",
+            "--task",
+            task,
+            "--subtask",
+            subtask,
+            "--episodes",
+            episodes,
+            "--seed",
+            seed,
+            "--out",
+            "data",
+        ];
+        gcda(&[&base[..], extra].concat(), dir.path())
+    };
     let collect = |task: &str, subtask: &str, episodes: &str, seed: &str| {
-        gcda(
-            &[
-                "sim",
-                "collect",
-                "--task",
-                task,
-                "--subtask",
-                subtask,
-                "--episodes",
-                episodes,
-                "--seed",
-                seed,
-                "--out",
-                "data",
-            ],
-            dir.path(),
-        )
+        collect_with(task, subtask, episodes, seed, &[])
     };
     let o = collect("pick-coin", "pick-coin", "1", "3");
     assert!(o.status.success(), "{}", text(&o));
@@ -318,22 +319,10 @@ fn appends_and_training_inputs_are_checked() {
         &["episode 0", "`pick-coin`", "`grasp-banana`"],
     );
     // Other scene settings than the dataset's: refused, naming the setting.
-    let mut novel = vec![
-        "sim",
-        "collect",
-        "--task",
-        "pick-coin",
-        "--subtask",
-        "pick-coin",
-        "--episodes",
-        "2",
-        "--seed",
-        "3",
-        "--out",
-        "data",
-    ];
-    novel.extend(["--backdrop", "novel"]);
-    refused(&gcda(&novel, dir.path()), &["backdrop known", "backdrop novel"]);
+    refused(
+        &collect_with("pick-coin", "pick-coin", "2", "3", &["--backdrop", "novel"]),
+        &["backdrop known", "backdrop novel"],
+    );
     // Asking for no more than the dataset holds collects nothing, and says so.
     let o = collect("pick-coin", "pick-coin", "1", "3");
     assert!(o.status.success(), "{}", text(&o));

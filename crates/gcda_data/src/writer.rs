@@ -400,12 +400,13 @@ impl DatasetWriter {
         }
         // A dataset that recorded no collection settings (older gcda) is not checked.
         if !e.collection.is_empty() {
-            let keys: std::collections::BTreeSet<&String> =
-                e.collection.keys().chain(config.collection.keys()).collect();
+            let mut keys: Vec<&String> = e.collection.keys().chain(config.collection.keys()).collect();
+            // The producer first (rollouts appended to demonstrations differ in it before
+            // anything), then the rest by name.
+            keys.sort_by_key(|k| (k.as_str() != "producer", *k));
+            keys.dedup();
             let none = String::from("(unset)");
-            // The producer first: rollouts appended to demonstrations differ in it before anything.
-            let producer = String::from("producer");
-            for k in std::iter::once(&producer).chain(keys.into_iter().filter(|k| **k != "producer")) {
+            for k in keys {
                 let (have, want) = (
                     e.collection.get(k).unwrap_or(&none),
                     config.collection.get(k).unwrap_or(&none),

@@ -90,17 +90,15 @@ impl VisionConfig {
     }
 
     /// Validates the encoder config (6 input channels); `at` is where it sits in the network's
-    /// config file (`vision` of a global network, `resnet` of a local one), so an error names
-    /// the field by its path there.
+    /// config file (`vision.foveated` of a global network, `resnet` of a local one), so an error
+    /// names the field by its path there.
     pub fn validate(&self, network: &'static str, at: &str) -> Result<()> {
         let in_channels = match self {
             VisionConfig::Foveated(c) => {
-                let at = if at == "vision" { "vision.foveated" } else { at };
                 c.validate().map_err(|e| e.within(at))?;
                 c.in_channels
             }
             VisionConfig::Global(c) => {
-                let at = if at == "vision" { "vision.global" } else { at };
                 c.validate().map_err(|e| e.within(at))?;
                 c.in_channels
             }

@@ -222,7 +222,11 @@ impl GlobalActionConfig {
 
     /// Rejects inconsistent values.
     pub fn validate(&self) -> Result<()> {
-        self.vision.validate("GlobalActionConfig", "vision")?;
+        let at = match self.vision {
+            crate::common::VisionConfig::Foveated(_) => "vision.foveated",
+            crate::common::VisionConfig::Global(_) => "vision.global",
+        };
+        self.vision.validate("GlobalActionConfig", at)?;
         let bad = |field, reason: String| {
             Err(PolicyError::Config {
                 network: "GlobalActionConfig",

@@ -34,6 +34,25 @@ fn unused_factory() -> Result<Box<dyn PolicyProvider + Send>, PolicyError> {
     Err(PolicyError::new("x", "unused"))
 }
 
+/// Opens a `Control` stream sending `obs`, retrying while the server still counts a slot that is
+/// being freed (it notices a closed or ended stream shortly after); panics with `why` after 20 s.
+async fn control_once_a_slot_frees(
+    client: &mut PolicyClient<tonic::transport::Channel>,
+    obs: &proto::Observation,
+    why: &str,
+) -> tonic::Streaming<proto::Decision> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        match client.control(tokio_stream::iter(vec![obs.clone()])).await {
+            Ok(r) => return r.into_inner(),
+            Err(e) if e.code() == tonic::Code::ResourceExhausted && Instant::now() < deadline => {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            Err(e) => panic!("{why}: {e}"),
+        }
+    }
+}
+
 fn with_auth<T>(msg: T, value: &str) -> tonic::Request<T> {
     let mut req = tonic::Request::new(msg);
     req.metadata_mut().insert("authorization", value.parse().unwrap());
@@ -189,16 +208,7 @@ fn streams_over_the_limit_are_refused_until_one_ends() {
         drop(replies);
 
         // Its slot comes free: a new stream is accepted (the server notices the close shortly).
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let mut replies = loop {
-            match second.control(tokio_stream::iter(vec![obs.clone()])).await {
-                Ok(r) => break r.into_inner(),
-                Err(e) if e.code() == tonic::Code::ResourceExhausted && Instant::now() < deadline => {
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
-                Err(e) => panic!("the freed slot was not reused: {e}"),
-            }
-        };
+        let mut replies = control_once_a_slot_frees(&mut second, &obs, "the freed slot was not reused").await;
         assert_eq!(replies.message().await.unwrap().unwrap().subtask, "grasp-neck");
     });
 }
@@ -254,16 +264,8 @@ fn a_silent_stream_is_ended_and_its_slot_freed() {
         );
         // The slot is free again (the sender is still held open).
         let mut other = PolicyClient::connect(url).await.unwrap();
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let mut replies = loop {
-            match other.control(tokio_stream::iter(vec![obs.clone()])).await {
-                Ok(r) => break r.into_inner(),
-                Err(e) if e.code() == tonic::Code::ResourceExhausted && Instant::now() < deadline => {
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
-                Err(e) => panic!("the idle stream's slot was not freed: {e}"),
-            }
-        };
+        let mut replies =
+            control_once_a_slot_frees(&mut other, &obs, "the idle stream's slot was not freed").await;
         assert!(replies.message().await.unwrap().is_some());
         drop(tx);
     });

@@ -563,16 +563,19 @@ pub struct ClassifierJob {
     pub latch_metrics: bool,
 }
 
-/// `switch_tick_error` and `switch_tick_bias` of [`ClassifierJob::latch_metrics`] from
-/// `(episode key, frame, predicted, label)` rows in any order.
-fn latch_switch_ticks(rows: &mut [(usize, usize, usize, usize)], m: &mut Mean) {
+/// One validation frame of [`latch_switch_ticks`]: `(episode, frame, predicted, label)`, where an
+/// episode is `(source, index of its first sample)`.
+type LatchRow = ((usize, usize), usize, usize, usize);
+
+/// `switch_tick_error` and `switch_tick_bias` of [`ClassifierJob::latch_metrics`] from rows in
+/// any order.
+fn latch_switch_ticks(rows: &mut [LatchRow], m: &mut Mean) {
     rows.sort_unstable();
     for ep in rows.chunk_by(|a, b| a.0 == b.0) {
         let initial = ep[0].3;
         let end = ep[ep.len() - 1].1 + 1;
-        let first = |pick: fn(&(usize, usize, usize, usize)) -> usize| {
-            ep.iter().find(|r| pick(r) != initial).map_or(end, |r| r.1)
-        };
+        let first =
+            |pick: fn(&LatchRow) -> usize| ep.iter().find(|r| pick(r) != initial).map_or(end, |r| r.1);
         let (pred, label) = (first(|r| r.2), first(|r| r.3));
         let d = pred as f64 - label as f64;
         m.add("switch_tick_error", d.abs(), 1.0);
@@ -629,7 +632,7 @@ impl Job for ClassifierJob {
                 if self.latch_metrics {
                     // An episode's samples are contiguous, so `index - t` names its episode.
                     let (item, t) = (&b.items[i], b.frames[i]);
-                    let episode = item.index.saturating_sub(t) * 2 + item.source;
+                    let episode = (item.source, item.index.saturating_sub(t));
                     latch.push((episode, t, arg, label));
                 }
             }
@@ -651,15 +654,15 @@ mod tests {
         // classifier at 1 (early, though 4 of 5 frames are right). Episode 1 (L->G): labels
         // switch at 2, the classifier never does: it counts as the episode's end (frame 4).
         let mut rows = vec![
-            (0, 4, 1, 1),
-            (0, 0, 0, 0),
-            (0, 1, 1, 0),
-            (0, 2, 0, 0),
-            (0, 3, 1, 1),
-            (7, 0, 1, 1),
-            (7, 1, 1, 1),
-            (7, 2, 1, 0),
-            (7, 3, 1, 0),
+            ((0, 0), 4, 1, 1),
+            ((0, 0), 0, 0, 0),
+            ((0, 0), 1, 1, 0),
+            ((0, 0), 2, 0, 0),
+            ((0, 0), 3, 1, 1),
+            ((0, 7), 0, 1, 1),
+            ((0, 7), 1, 1, 1),
+            ((0, 7), 2, 1, 0),
+            ((0, 7), 3, 1, 0),
         ];
         let mut m = Mean::new();
         latch_switch_ticks(&mut rows, &mut m);

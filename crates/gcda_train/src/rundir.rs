@@ -75,14 +75,13 @@ impl RunDir {
             .skip(1)
             .find(|a| a.join("meta").join("info.json").is_file())
         {
-            return Err(TrainError::Invalid {
-                path: root.to_path_buf(),
-                field: "--out".into(),
-                message: format!(
+            return refuse(
+                "--out",
+                &format!(
                     "lies inside the dataset {}; choose a folder outside it",
                     ds.display()
                 ),
-            });
+            );
         }
         if root.is_file() {
             return refuse("--out", "is a file; choose a new or empty folder");

@@ -292,13 +292,15 @@ pub fn closed_loop_trials(
     let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
     controller.check(&subtasks)?;
     scene.check(task)?;
+    let mut cfg = CollectConfig::new(preset);
+    scene.apply(&mut cfg);
     let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
     let mut writer = match record {
         Some(dir) => Some(
             DatasetWriter::create_or_append(
                 dir,
                 DatasetConfig {
-                    collection: scene.recording_settings(),
+                    collection: super::sim::collection_settings(&cfg, "gcda run --record"),
                     ..DatasetConfig::from_preset(preset, ImageKind::Global, true)
                 },
                 WriterOptions::default(),
@@ -329,8 +331,6 @@ pub fn closed_loop_trials(
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_prefix(format!("run {}", task.name()));
-    let mut cfg = CollectConfig::new(preset);
-    scene.apply(&mut cfg);
     let mut out = Vec::with_capacity(trials);
     let mut successes = 0;
     for i in 0..trials {

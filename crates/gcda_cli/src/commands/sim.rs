@@ -91,21 +91,6 @@ impl SceneArgs {
         Ok(())
     }
 
-    /// The collection settings of a `gcda run --record` recording of these scenes
-    /// (`meta/gcda.json`'s `collection`): rollouts are never appended to demonstrations, nor to
-    /// rollouts of other scenes.
-    pub fn recording_settings(&self) -> std::collections::BTreeMap<String, String> {
-        [
-            ("producer", "gcda run --record".to_string()),
-            ("backdrop", self.backdrop.name().into()),
-            ("object", self.object.name().into()),
-            ("concave-left", self.concave_left.to_string()),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect()
-    }
-
     /// Writes the options into a collection config.
     pub fn apply(&self, cfg: &mut CollectConfig) {
         cfg.task.backdrop = match self.backdrop {
@@ -140,15 +125,6 @@ pub enum ObjectArg {
     Coin,
     /// An SD memory card (novel).
     MemoryCard,
-}
-
-impl BackdropArg {
-    fn name(self) -> &'static str {
-        match self {
-            BackdropArg::Known => "known",
-            BackdropArg::Novel => "novel",
-        }
-    }
 }
 
 impl ObjectArg {
@@ -422,7 +398,7 @@ pub fn collect(
     }
     let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
     config.fovea_margin = cfg.fovea_margin;
-    config.collection = collection_settings(cfg);
+    config.collection = collection_settings(cfg, "gcda sim collect");
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
@@ -466,13 +442,17 @@ pub fn collect(
 }
 
 /// The settings of `cfg` that shape the scenes (all but the hard-to-reach case, which one dataset
-/// may mix), as recorded in `meta/gcda.json`'s `collection`: an append with other settings is
-/// refused.
-pub fn collection_settings(cfg: &CollectConfig) -> std::collections::BTreeMap<String, String> {
+/// may mix) and who made the episodes (`gcda sim collect`, `gcda run --record`), as recorded in
+/// `meta/gcda.json`'s `collection`: an append made otherwise is refused, so rollouts never join
+/// demonstrations, nor episodes of other scenes.
+pub fn collection_settings(
+    cfg: &CollectConfig,
+    producer: &str,
+) -> std::collections::BTreeMap<String, String> {
     let t = &cfg.task;
     let concave = t.world.gripper.left == gcda_sim::world::GripperConfig::concave_left();
     [
-        ("producer", "gcda sim collect".to_string()),
+        ("producer", producer.to_string()),
         ("backdrop", format!("{:?}", t.backdrop).to_lowercase()),
         ("object", format!("{:?}", t.thin).to_lowercase()),
         ("concave-left", concave.to_string()),
@@ -534,8 +514,8 @@ pub fn render_scene(
     scene: &SceneArgs,
     out: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     scene.check(task)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut cfg = CollectConfig::new(preset);
     scene.apply(&mut cfg);
     let views = gcda_sim::collect::scene_views(task, subtask, seed, &cfg)?;
