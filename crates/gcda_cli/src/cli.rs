@@ -35,6 +35,9 @@ pub enum Command {
     Run(crate::commands::run::RunArgs),
     /// Serve trained networks over gRPC to a robot client (Algorithm 1 runs in the server).
     Serve(crate::commands::serve::ServeArgs),
+    /// Reproduce the paper's tables on the simulator: `ablation` (Table IV), resumable, with
+    /// markdown reports and plots beside the paper's figures.
+    Eval(crate::commands::eval::EvalArgs),
     /// Benchmarks (release builds): training throughput against the PyTorch twin, the control
     /// step's latency, the gaze predictor on synthetic images, and each subtask's tolerances.
     Bench(crate::commands::bench::BenchArgs),

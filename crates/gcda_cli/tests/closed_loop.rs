@@ -68,6 +68,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     let names: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();
     assert_eq!(names, ["gaze", "atc", "global", "local"]);
     refused_at_the_paper_preset(&run);
+    ablation_cells_resume_and_report(tmp.path(), &run);
 
     // Tiny networks see 128x72 images; the controller crops the sim preset's views for them.
     let device = gcda_nn::cpu_device();
@@ -306,6 +307,75 @@ fn refused_at_the_paper_preset(run: &Path) {
                 && err.contains("preset `paper`"),
             "{err}"
         );
+    }
+}
+
+/// `gcda eval ablation` at a small size: one evaluated cell, one cell without a run. A second
+/// invocation with more trials keeps the trials on disk and adds the missing one; other settings
+/// are refused naming the setting; a run of another method in a cell's folder is refused.
+fn ablation_cells_resume_and_report(dir: &Path, run: &Path) {
+    let runs = dir.join("ablation-runs");
+    let out = dir.join("ablation");
+    std::fs::create_dir_all(runs.join("gc-da")).unwrap();
+    copy_dir(run, &runs.join("gc-da").join("pick-coin"));
+    let gcda = |extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
+            .args(["eval", "ablation", "--subtasks", "pick-coin", "--max-steps", "6"])
+            .arg("--runs")
+            .arg(&runs)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (o.status.success(), text)
+    };
+    let (ok, text) = gcda(&["--methods", "gc-da,reactive-nogc", "--trials", "1"]);
+    assert!(ok, "{text}");
+    let cell = out.join("cells/gc-da/pick-coin.jsonl");
+    let first = std::fs::read_to_string(&cell).unwrap();
+    assert_eq!(first.lines().count(), 2, "header and one trial: {first}");
+    let (ok, text) = gcda(&["--methods", "gc-da,reactive-nogc", "--trials", "2"]);
+    assert!(ok, "{text}");
+    let second = std::fs::read_to_string(&cell).unwrap();
+    assert!(
+        second.starts_with(&first),
+        "the first trial is kept, not run again"
+    );
+    assert_eq!(second.lines().count(), 3);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| (a) GC-DA | pick-coin | 2 |"), "{report}");
+    assert!(
+        report.contains("(f) Reactive-NoGC / pick-coin: no trained run at"),
+        "{report}"
+    );
+    assert!(out.join("ablation.png").is_file());
+    let (ok, text) = gcda(&["--methods", "gc-da", "--trials", "2", "--seed", "9"]);
+    assert!(
+        !ok && text.contains("setting `seed`") && text.contains("pick-coin.jsonl"),
+        "{text}"
+    );
+    std::fs::create_dir_all(runs.join("traj")).unwrap();
+    copy_dir(run, &runs.join("traj").join("pick-coin"));
+    let (ok, text) = gcda(&["--methods", "traj", "--trials", "1"]);
+    assert!(!ok && text.contains("a run of method `gc-da`"), "{text}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dest = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &dest);
+        } else {
+            std::fs::copy(e.path(), dest).unwrap();
+        }
     }
 }
 

@@ -109,6 +109,24 @@ fn sync_parent(root: &Path) -> Result<()> {
     sync_dir(&parent)
 }
 
+/// Writes `bytes` to `path` atomically: into a temporary file beside it, fsynced, renamed over
+/// `path`, then the directory fsynced, so a reader (or a run interrupted at any point) sees either
+/// the old file or the whole new one, never a part.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    write_file(&tmp, bytes)?;
+    fs::rename(&tmp, path).map_err(|e| DataError::io(path, "rename into place", e))?;
+    sync_dir(dir)
+}
+
 /// Writes `bytes` to a new file, fsyncs it, and returns its SHA-256 (hex).
 pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<String> {
     use std::io::Write;

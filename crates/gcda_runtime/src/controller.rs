@@ -152,7 +152,7 @@ impl ControllerConfig {
 }
 
 /// Why a subtask ended normally.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EndReason {
     /// The (global) trajectory has been executed.
@@ -170,7 +170,7 @@ pub enum EndReason {
 }
 
 /// Where the subtask stands after a tick.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum Status {
     /// Keep going.

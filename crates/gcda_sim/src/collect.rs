@@ -53,6 +53,33 @@ impl CollectConfig {
             fovea_margin: 0,
         }
     }
+
+    /// The settings that shape the scenes (all but the hard-to-reach case, which one dataset may
+    /// mix) and who made the episodes (`gcda sim collect`, `gcda run --record`), as recorded in
+    /// `meta/gcda.json`'s `collection`: an append made otherwise is refused, so rollouts never
+    /// join demonstrations, nor episodes of other scenes.
+    pub fn collection_settings(&self, producer: &str) -> std::collections::BTreeMap<String, String> {
+        let t = &self.task;
+        let concave = t.world.gripper.left == crate::world::GripperConfig::concave_left();
+        [
+            ("producer", producer.to_string()),
+            ("backdrop", format!("{:?}", t.backdrop).to_lowercase()),
+            ("object", format!("{:?}", t.thin).to_lowercase()),
+            ("concave-left", concave.to_string()),
+            (
+                "distractors",
+                format!("{}-{}", t.distractors[0], t.distractors[1]),
+            ),
+            (
+                "banana-seed",
+                t.banana_seed
+                    .map_or_else(|| "per episode".to_string(), |s| s.to_string()),
+            ),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+    }
 }
 
 /// One finished demonstration.

@@ -278,6 +278,41 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
+    /// `gcda train`'s defaults for `method` on `subtask`: every network the subtask needs, the
+    /// preset's schedule, seed 0, no progress bars, no departures from the paper beyond those the
+    /// defaults document (goal statistics, goal-relative trajectory states, crop shift, the gaze
+    /// keypoint loss).
+    pub fn defaults(
+        data: PathBuf,
+        task: TaskId,
+        subtask: SubtaskId,
+        preset: Preset,
+        method: Method,
+        out: PathBuf,
+    ) -> Self {
+        Self {
+            data,
+            next_data: None,
+            task,
+            subtask,
+            preset,
+            method,
+            out,
+            only: None,
+            resume: false,
+            seed: 0,
+            schedule: Some(Schedule::for_preset(preset, subtask)),
+            progress: false,
+            stop_after: None,
+            goal_statistics: GoalStatistics::default(),
+            trajectory_statistics: TrajectoryStatistics::default(),
+            gripper_action: GripperAction::default(),
+            augment: AugmentConfig::default(),
+            gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
+            local_force_torque: false,
+        }
+    }
+
     /// Whether the local-action network gets the right wrist's force/torque (Table I's Peel*, or
     /// [`TrainOptions::local_force_torque`]).
     pub fn local_uses_force_torque(&self) -> bool {

@@ -3,16 +3,14 @@
 pub mod bench;
 pub mod consecutive;
 pub mod dataset;
-pub mod oracle;
+pub mod eval;
 pub mod quickstart;
-pub mod rollout;
 pub mod rrd;
 pub mod run;
 pub mod serve;
 pub mod sim;
 pub mod tasks;
 pub mod tolerance;
-pub mod trace_plot;
 pub mod train;
 
 use crate::cli::Command;
@@ -64,5 +62,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Bench(args) => bench::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Serve(args) => serve::run(&args),
+        Command::Eval(args) => eval::run(&args),
     }
 }

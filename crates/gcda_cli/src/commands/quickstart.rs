@@ -7,10 +7,11 @@
 //! Algorithm 1 with them on unseen scenes, and write `report.md` with the score table. Every stage
 //! resumes: run it again after a kill.
 
-use crate::commands::run::{TrialOptions, closed_loop_trials, gaze_error_line, score_table};
+use crate::commands::run::{TrialOptions, closed_loop_trials};
 use crate::commands::sim::{ReplayMode, collect, render_scene, replay};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use gcda_eval::{gaze_error_line, score_table};
 use gcda_policy::Method;
 use gcda_policy::deploy::TrainedProvider;
 use gcda_policy::method::Preset;

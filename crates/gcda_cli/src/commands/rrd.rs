@@ -15,9 +15,8 @@
 //! as `FILE.partial`, fsynced and renamed when the run ends, so an interrupted run never leaves a
 //! truncated recording under the name asked for.
 
-use crate::commands::run::Seen;
-use gcda_runtime::TaskTick;
-use gcda_types::{Observation, VisionPreset};
+use gcda_eval::{TrialLog, TrialObserver};
+use gcda_types::VisionPreset;
 use std::path::Path;
 
 /// Whether this build can write `path` as a Rerun recording: an error saying how to build with the
@@ -35,20 +34,6 @@ fn unavailable(path: &Path) -> anyhow::Error {
         "--rrd {}: this gcda was built without Rerun support; rebuild with `cargo build --release -p gcda_cli --features rerun` (the Rerun SDK is an optional dependency: about 160 more crates)",
         path.display()
     )
-}
-
-/// One trial's record, as [`crate::commands::run::closed_loop_trials`] keeps it.
-pub struct TrialLog<'a> {
-    /// Trial index.
-    pub trial: usize,
-    /// The trial's scene seed.
-    pub seed: u64,
-    /// `observations[i]` is what `ticks[i]` decided on.
-    pub observations: &'a [Observation],
-    /// Per observation: the state, the target point and its projection.
-    pub seen: &'a [Seen],
-    /// The trial's ticks.
-    pub ticks: &'a [TaskTick],
 }
 
 /// Writes trials into one `.rrd` file.
@@ -94,10 +79,20 @@ impl RrdWriter {
     }
 }
 
+/// The recording as an observer of `gcda_eval`'s trials: it needs every tick's images.
+impl TrialObserver for RrdWriter {
+    fn keeps_observations(&self) -> bool {
+        true
+    }
+    fn trial(&mut self, log: &TrialLog<'_>) -> Result<(), gcda_eval::error::BoxError> {
+        RrdWriter::trial(self, log).map_err(Into::into)
+    }
+}
+
 #[cfg(feature = "rerun")]
 mod imp {
-    use super::TrialLog;
     use anyhow::Context;
+    use gcda_eval::TrialLog;
     use gcda_runtime::views::fovea_view;
     use gcda_types::{ActionType, RgbImage, VisionPreset};
     use rerun::{
@@ -193,13 +188,13 @@ mod imp {
             for i in 0..n {
                 let (obs, tick) = (&log.observations[i], &log.ticks[i]);
                 rec.set_time_sequence("tick", self.tick);
-                rec.set_time_sequence("trial", log.trial as i64);
+                rec.set_time_sequence("trial", log.index as i64);
                 rec.set_duration_secs("sim_time", obs.timestamp_secs);
                 self.tick += 1;
                 if i == 0 {
                     rec.log(
                         "events",
-                        &TextLog::new(format!("trial {} (seed {})", log.trial, log.seed)),
+                        &TextLog::new(format!("trial {} (seed {})", log.index, log.seed)),
                     )?;
                 }
                 if tick.subtask != subtask {

@@ -1,25 +1,16 @@
 //! `gcda run --sim`: Algorithm 1 with trained networks on the built-in simulator, scored by the
 //! simulator's scorer (the paper's appendix criteria), one line per trial and a score table.
 
-use super::oracle::{GazeSlot, OracleGazeProvider};
-use super::rollout::rollout_episodes;
-use super::rrd::{RrdWriter, TrialLog};
-use super::trace_plot::{TracePoint, write_trace_svg};
+use super::rrd::RrdWriter;
 use anyhow::{Context, bail};
 use clap::Args;
-use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
+use gcda_eval::{NoObserver, Trial, TrialObserver, gaze_error_line, score_table};
 use gcda_policy::deploy::TrainedProvider;
-use gcda_runtime::{ControllerConfig, IdleArm, PolicyProvider, PushConfig, Status, TaskController, run_task};
-use gcda_sim::{CollectConfig, SimRobot};
-use gcda_types::{
-    Clock, Command, ManualClock, Observation, Robot, RobotError, SubtaskId, TaskId, VisionPreset,
-};
-use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
-use std::cell::RefCell;
+use gcda_runtime::{ControllerConfig, IdleArm};
+use gcda_sim::CollectConfig;
+use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::rc::Rc;
 
 use super::sim::{PresetArg, SceneArgs};
 
@@ -174,16 +165,16 @@ pub struct TrialOptions<'a> {
     pub trials: usize,
     /// Show a progress bar.
     pub progress: bool,
-    /// Directory for per-trial tick traces (`trial_NNN.json`).
-    pub trace: Option<&'a std::path::Path>,
+    /// Directory for per-trial tick traces (`trial_NNN.json`) and approach plots.
+    pub trace: Option<&'a Path>,
     /// Dataset directory to record the rollouts into.
-    pub record: Option<&'a std::path::Path>,
+    pub record: Option<&'a Path>,
     /// Rerun recording to write ([`super::rrd`]).
-    pub rrd: Option<&'a std::path::Path>,
+    pub rrd: Option<&'a Path>,
     /// Ticks after which a subtask times out.
     pub max_steps: usize,
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
-    /// ([`super::oracle`]).
+    /// ([`gcda_eval::oracle`]).
     pub oracle_gaze: bool,
     /// The controller's switches.
     pub controller: ControllerArgs,
@@ -191,388 +182,53 @@ pub struct TrialOptions<'a> {
     pub scene: SceneArgs,
 }
 
-/// One subtask of one trial.
-#[derive(Debug, Clone, Serialize)]
-pub struct SubtaskScore {
-    /// The subtask.
-    pub subtask: SubtaskId,
-    /// The simulator's score (0 / 0.5 / 1).
-    pub score: f32,
-    /// How the controller ended it.
-    pub status: Status,
-    /// Ticks at 5 Hz.
-    pub ticks: usize,
-    /// The robot's state when the subtask ended.
-    pub final_state: gcda_types::BimanualState,
-}
-
-/// One closed-loop trial.
-#[derive(Debug, Clone, Serialize)]
-pub struct Trial {
-    /// Scene seed.
-    pub seed: u64,
-    /// Each subtask that ran.
-    pub subtasks: Vec<SubtaskScore>,
-    /// A robot fault that stopped the trial.
-    pub fault: Option<String>,
-    /// Safety events over the trial.
-    pub safety_events: usize,
-    /// Mean distance (both eyes, raw pixels) of the gaze the controller used from the target's
-    /// projection, over the ticks that had both (`None` when the scene has no target point).
-    pub gaze_error_px: Option<f32>,
-}
-
-/// The simulator shared between the control loop and the scorer; keeps the observations when
-/// the rollout is recorded.
-struct Shared {
-    sim: Rc<RefCell<SimRobot>>,
-    log: Option<Vec<Observation>>,
-    /// Per observation: the state, the task's target point and its projection into both eyes
-    /// (for the trace plot).
-    seen: Vec<Seen>,
-    /// `--oracle-gaze`: the synthetic operator and where its gaze goes for the controller.
-    oracle: Option<(gcda_sim::gaze::EyeTracker, GazeSlot)>,
-    /// The subtask running now (advanced by the loop's `on_subtask_end`), whose operator's look
-    /// point is the target.
-    current: Rc<std::cell::Cell<Option<SubtaskId>>>,
-}
-
-/// What the trace keeps of one observation.
-pub type Seen = (
-    gcda_types::BimanualState,
-    Option<[f32; 3]>,
-    Option<gcda_types::Gaze>,
-);
-
-/// Where the operator of `subtask` looks, from the simulator's scene (for failure analysis and
-/// `--oracle-gaze` only; the policy never sees it): [`gcda_sim::look_point`].
-fn target_point(subtask: Option<SubtaskId>, world: &gcda_sim::World) -> Option<[f32; 3]> {
-    gcda_sim::look_point(subtask?, world).map(|p| p.to_array())
-}
-
-impl Robot for Shared {
-    fn observe(&mut self) -> Result<Observation, RobotError> {
-        let obs = self.sim.borrow_mut().observe()?;
-        let world = &self.sim.borrow().world;
-        let target = target_point(self.current.get(), world);
-        let target_gaze = target.and_then(|t| world.gaze_at(t));
-        if let Some((eye, slot)) = &mut self.oracle {
-            slot.set(target.map(|t| eye.sample_at(&world.rig, t)));
-        }
-        self.seen.push((obs.state, target, target_gaze));
-        if let Some(log) = &mut self.log {
-            log.push(obs.clone());
-        }
-        Ok(obs)
-    }
-    fn command(&mut self, command: &Command) -> Result<(), RobotError> {
-        self.sim.borrow_mut().command(command)
-    }
-}
-
-/// Runs `trials` closed-loop trials of the subtasks `provider` holds, in `task`'s order.
+/// Runs `options.trials` closed-loop trials of the subtasks `provider` holds, in `task`'s order
+/// ([`gcda_eval::closed_loop_trials`] with the command line's switches), writing the Rerun
+/// recording if asked.
 pub fn closed_loop_trials(
     task: TaskId,
     provider: &mut TrainedProvider,
     options: &TrialOptions<'_>,
 ) -> anyhow::Result<Vec<Trial>> {
-    let TrialOptions {
-        preset,
-        seed,
-        trials,
-        progress,
-        trace,
-        record,
-        rrd,
-        max_steps,
-        oracle_gaze,
-        controller,
-        scene,
-    } = *options;
-    let subtasks = consecutive_subtasks(task, &provider.subtasks())?;
-    controller.check(&subtasks)?;
-    scene.check(task)?;
-    let mut cfg = CollectConfig::new(preset);
-    scene.apply(&mut cfg);
-    let mut rrd = rrd.map(|path| RrdWriter::create(path, preset)).transpose()?;
-    let mut writer = match record {
-        Some(dir) => Some(
-            DatasetWriter::create_or_append(
-                dir,
-                DatasetConfig {
-                    collection: super::sim::collection_settings(&cfg, "gcda run --record"),
-                    ..DatasetConfig::from_preset(preset, ImageKind::Global, true)
-                },
-                WriterOptions::default(),
-            )
-            .with_context(|| format!("opening {} to record the rollouts", dir.display()))?,
-        ),
-        None => None,
+    let trained = provider.subtasks();
+    let subtasks = gcda_eval::consecutive_subtasks(task, &trained)?;
+    options.controller.check(&subtasks)?;
+    options.scene.check(task)?;
+    let mut scene = CollectConfig::new(options.preset);
+    options.scene.apply(&mut scene);
+    let mut rrd = options
+        .rrd
+        .map(|path| RrdWriter::create(path, options.preset))
+        .transpose()?;
+    let mut none = NoObserver;
+    let observer: &mut dyn TrialObserver = match rrd.as_mut() {
+        Some(r) => r,
+        None => &mut none,
     };
-    if let Some(dir) = trace {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let Some(&first) = subtasks.first() else {
-        bail!("none of the runs is a subtask of task `{}`", task.name());
-    };
-    let learned = subtasks.iter().filter(|s| !s.spec().is_hand_crafted()).count();
-    // Several banana subtasks run in one world: the simulator's model changes between them as in
-    // its consecutive expert run (`gcda_sim::tasks::consecutive`).
-    let hand_overs = task == TaskId::Banana && subtasks.len() > 1;
-    let bar = if progress {
-        ProgressBar::new(trials as u64)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} trials, {elapsed} elapsed, eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_prefix(format!("run {}", task.name()));
-    let mut out = Vec::with_capacity(trials);
-    let mut successes = 0;
-    for i in 0..trials {
-        let s = gcda_sim::collect::episode_seed(seed, i);
-        let world = gcda_sim::start_world(task, first, s, &cfg)
-            .with_context(|| format!("setting up trial {i} (seed {s})"))?;
-        let sim = Rc::new(RefCell::new(SimRobot::new(world)));
-        let slot = GazeSlot::default();
-        // The tracker's first sample fixates the target and draws its first offset.
-        let oracle = oracle_gaze.then(|| {
-            (
-                gcda_sim::gaze::EyeTracker::new(cfg.eye, s ^ 0x0_7ac1e),
-                Rc::clone(&slot),
-            )
-        });
-        let current = Rc::new(std::cell::Cell::new(Some(first)));
-        let mut robot = Shared {
-            sim: Rc::clone(&sim),
-            log: (writer.is_some() || rrd.is_some()).then(Vec::new),
-            seen: Vec::new(),
-            oracle,
-            current: Rc::clone(&current),
-        };
-        let config = ControllerConfig {
-            max_steps,
-            ..controller.config(preset)
-        };
-        let mut controller = TaskController::with_subtasks(subtasks.clone(), config, PushConfig::default());
-        let mut clock = ManualClock::default();
-        let _ = clock.now();
-        let mut scores = vec![];
-        let mut oracle_provider;
-        let policies: &mut dyn PolicyProvider = if oracle_gaze {
-            oracle_provider = OracleGazeProvider::new(provider, slot);
-            &mut oracle_provider
-        } else {
-            provider
-        };
-        let run = run_task(&mut robot, &mut clock, &mut controller, policies, &mut |r| {
-            if !r.subtask.spec().is_hand_crafted() {
-                scores.push(SubtaskScore {
-                    subtask: r.subtask,
-                    score: gcda_sim::score(r.subtask, &sim.borrow().world),
-                    status: r.status.clone(),
-                    ticks: r.ticks,
-                    final_state: sim.borrow().world.state(),
-                });
-            }
-            if hand_overs {
-                let world = &mut sim.borrow_mut().world;
-                gcda_sim::tasks::consecutive::hand_over(world, r.subtask, s, &cfg.task);
-            }
-            let next = subtasks.iter().position(|x| *x == r.subtask).map(|k| k + 1);
-            current.set(next.and_then(|k| subtasks.get(k)).copied());
-        });
-        let safety_events = run
-            .ticks
-            .iter()
-            .map(|t| t.loop_events.len() + t.report.as_ref().map_or(0, |r| r.safety_events.len()))
-            .sum();
-        if scores.last().is_some_and(|s| s.score > 0.5) && scores.len() == learned {
-            successes += 1;
-        }
-        let log = robot.log.take().unwrap_or_default();
-        if let Some(writer) = writer.as_mut() {
-            // The state after the last command: the goal frame of the last subtask.
-            let after = sim.borrow_mut().observe().ok();
-            for ep in rollout_episodes(task, &preset, s, &log, &run.ticks, after.as_ref()) {
-                writer
-                    .append_episode(&ep)
-                    .with_context(|| format!("recording trial {i} (seed {s})"))?;
-            }
-        }
-        if let Some(rrd) = rrd.as_mut() {
-            rrd.trial(&TrialLog {
-                trial: i,
-                seed: s,
-                observations: &log,
-                seen: &robot.seen,
-                ticks: &run.ticks,
-            })
-            .with_context(|| format!("logging trial {i} (seed {s}) to the Rerun recording"))?;
-        }
-        let points = trace_points(&robot.seen, &run.ticks);
-        let errors: Vec<f32> = points.iter().filter_map(|p| p.gaze_error_px).collect();
-        let gaze_error_px = (!errors.is_empty()).then(|| errors.iter().sum::<f32>() / errors.len() as f32);
-        if let Some(dir) = trace {
-            let file = dir.join(format!("trial_{i:03}.json"));
-            let json = serde_json::json!({
-                "seed": s, "subtasks": &scores, "points": &points, "ticks": &run.ticks,
-            });
-            std::fs::write(&file, serde_json::to_vec_pretty(&json)?)
-                .with_context(|| format!("writing {}", file.display()))?;
-            let svg = dir.join(format!("trial_{i:03}.svg"));
-            let result: Vec<String> = scores
-                .iter()
-                .map(|x| format!("{} {:.1}", x.subtask.name(), x.score))
-                .collect();
-            let title = format!("trial {i} (seed {s}): {}", result.join(", "));
-            write_trace_svg(
-                &svg,
-                &title,
-                &points,
-                ControllerConfig::for_preset(preset).gripper_closed_threshold,
-            )
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", svg.display()))?;
-        }
-        bar.inc(1);
-        bar.set_message(format!("{successes}/{} succeeded", i + 1));
-        out.push(Trial {
-            seed: s,
-            subtasks: scores,
-            fault: run.robot_fault,
-            safety_events,
-            gaze_error_px,
-        });
-    }
-    bar.finish_and_clear();
-    if let Some(w) = writer {
-        w.finish().context("finishing the rollout recording")?;
-    }
+    let trials = gcda_eval::closed_loop_trials(
+        task,
+        &trained,
+        provider,
+        &gcda_eval::TrialOptions {
+            seed: options.seed,
+            start: 0,
+            trials: options.trials,
+            progress: options.progress,
+            trace: options.trace,
+            record: options.record,
+            oracle_gaze: options.oracle_gaze,
+            controller: ControllerConfig {
+                max_steps: options.max_steps,
+                ..options.controller.config(options.preset)
+            },
+            scene: &scene,
+        },
+        observer,
+    )?;
     if let Some(r) = rrd {
         r.finish()?;
     }
-    Ok(out)
-}
-
-/// The subtasks a run executes for the trained `have`, in `task`'s order: from the first trained
-/// one to the last, the hand-crafted ones between them included (Push*). A learned subtask
-/// between them without a model is an error: the subtasks run one after another in one world.
-fn consecutive_subtasks(task: TaskId, have: &[SubtaskId]) -> anyhow::Result<Vec<SubtaskId>> {
-    let all = task.spec().subtasks;
-    let at: Vec<usize> = (0..all.len()).filter(|&i| have.contains(&all[i])).collect();
-    let (Some(&a), Some(&b)) = (at.first(), at.last()) else {
-        return Ok(Vec::new());
-    };
-    let run = all[a..=b].to_vec();
-    let missing: Vec<&str> = run
-        .iter()
-        .filter(|s| !s.spec().is_hand_crafted() && !have.contains(s))
-        .map(|s| s.name())
-        .collect();
-    if !missing.is_empty() {
-        bail!(
-            "the runs cover {} to {} of task `{}` but not {}: subtasks run one after another in one \
-             world, so every learned subtask between the first and the last needs a `--models` run \
-             (or evaluate them one at a time)",
-            all[a].name(),
-            all[b].name(),
-            task.name(),
-            missing.join(", ")
-        );
-    }
-    Ok(run)
-}
-
-/// The plotted facts of each tick: the effective arm's hand, gripper, target, predicted goal and
-/// the predicted gaze's distance from the target's projection.
-fn trace_points(seen: &[Seen], ticks: &[gcda_runtime::TaskTick]) -> Vec<TracePoint> {
-    seen.iter()
-        .zip(ticks)
-        .map(|((state, target, target_gaze), tick)| {
-            let arm = tick
-                .subtask
-                .and_then(|s| s.spec().effective_arm)
-                .unwrap_or(gcda_types::ArmSide::Right);
-            let report = tick.report.as_ref();
-            TracePoint {
-                hand_m: state.get(arm).pose.position_m,
-                gripper: state.get(arm).gripper,
-                target_m: *target,
-                goal_m: report
-                    .and_then(|r| r.predicted_goal)
-                    .map(|g| g.get(arm).pose.position_m),
-                action_type: report.map(|r| r.action_type),
-                gaze_error_px: report
-                    .and_then(|r| r.gaze)
-                    .zip(*target_gaze)
-                    .map(|(g, t)| g.error_px(&t)),
-            }
-        })
-        .collect()
-}
-
-/// A markdown table of the trials: per subtask the mean score and the success rate with its 95 %
-/// Wilson score interval.
-pub fn score_table(task: TaskId, trials: &[Trial]) -> String {
-    let mut md = String::from(
-        "| subtask | trials | mean score | success (score > 0.5) | 95 % interval |\n|---|---|---|---|---|\n",
-    );
-    for sub in task.spec().subtasks {
-        let s: Vec<f32> = trials
-            .iter()
-            .filter_map(|t| t.subtasks.iter().find(|x| x.subtask == *sub).map(|x| x.score))
-            .collect();
-        if s.is_empty() {
-            continue;
-        }
-        let mean = s.iter().sum::<f32>() / s.len() as f32;
-        let ok = s.iter().filter(|&&v| v > 0.5).count();
-        let [lo, hi] = wilson_interval(ok, s.len());
-        md.push_str(&format!(
-            "| {} | {} | {mean:.3} | {ok}/{} ({:.0}%) | {:.0}-{:.0}% |\n",
-            sub.name(),
-            s.len(),
-            s.len(),
-            100.0 * ok as f32 / s.len() as f32,
-            100.0 * lo,
-            100.0 * hi
-        ));
-    }
-    md
-}
-
-/// The 95 % Wilson score interval of a success rate `k / n` (fractions; `[0, 1]` for `n = 0`):
-/// unlike the normal approximation it stays inside [0, 1] and is not empty at 0/n or n/n, which
-/// closed-loop trials often score.
-pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
-    if n == 0 {
-        return [0.0, 1.0];
-    }
-    let (z, n, p) = (1.959_964, n as f64, k as f64 / n as f64);
-    let d = 1.0 + z * z / n;
-    let centre = (p + z * z / (2.0 * n)) / d;
-    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
-}
-
-/// One line on the gaze the trials used: the mean over trials of each trial's mean distance from
-/// the target's projection, in raw pixels and as a share of the raw width (`None` without targets).
-pub fn gaze_error_line(trials: &[Trial], preset: &VisionPreset) -> Option<String> {
-    let e: Vec<f32> = trials.iter().filter_map(|t| t.gaze_error_px).collect();
-    if e.is_empty() {
-        return None;
-    }
-    let mean = e.iter().sum::<f32>() / e.len() as f32;
-    let worst = e.iter().copied().fold(0.0, f32::max);
-    Some(format!(
-        "gaze used in the trials vs the target's projection: mean {mean:.1} px ({:.2}% of the width), worst trial {worst:.1} px, {} trials",
-        100.0 * mean / preset.raw.width as f32,
-        e.len()
-    ))
+    Ok(trials)
 }
 
 /// Runs `gcda run`.
@@ -695,57 +351,5 @@ mod tests {
             args.check(&[PeelNeck, Move]).unwrap();
         }
         ControllerArgs::default().check(&[Move]).unwrap();
-    }
-
-    #[test]
-    fn wilson_intervals_match_the_textbook_values() {
-        let r = |k, n| wilson_interval(k, n).map(|v| (v * 1000.0).round() / 1000.0);
-        assert_eq!(r(15, 20), [0.531, 0.888]);
-        assert_eq!(r(0, 20), [0.0, 0.161]);
-        assert_eq!(r(20, 20), [0.839, 1.0]);
-        assert_eq!(wilson_interval(0, 0), [0.0, 1.0]);
-    }
-
-    #[test]
-    fn a_run_spans_the_first_to_the_last_trained_subtask_with_push_between() {
-        assert_eq!(
-            consecutive_subtasks(TaskId::Banana, &[PeelNeck, GraspNeck]).unwrap(),
-            vec![GraspNeck, Push, PeelNeck]
-        );
-        assert_eq!(
-            consecutive_subtasks(TaskId::Banana, &[ReachRight]).unwrap(),
-            vec![ReachRight]
-        );
-        assert_eq!(
-            consecutive_subtasks(TaskId::PickCoin, &[PickCoin]).unwrap(),
-            vec![PickCoin]
-        );
-        assert!(
-            consecutive_subtasks(TaskId::PickCoin, &[GraspNeck])
-                .unwrap()
-                .is_empty()
-        );
-        let whole: Vec<SubtaskId> = TaskId::Banana
-            .spec()
-            .subtasks
-            .iter()
-            .copied()
-            .filter(|s| *s != Push)
-            .collect();
-        assert_eq!(
-            consecutive_subtasks(TaskId::Banana, &whole).unwrap(),
-            TaskId::Banana.spec().subtasks.to_vec()
-        );
-    }
-
-    #[test]
-    fn a_gap_in_the_trained_subtasks_is_an_error_naming_the_missing_ones() {
-        let e = consecutive_subtasks(TaskId::Banana, &[GraspNeck, ReachRight, PeelLeft]).unwrap_err();
-        let msg = e.to_string();
-        assert!(
-            msg.contains("peel-neck") && msg.contains("reposition") && msg.contains("reach-left"),
-            "{msg}"
-        );
-        assert!(!msg.contains("push,") && !msg.contains("grasp-neck,"), "{msg}");
     }
 }

@@ -398,7 +398,7 @@ pub fn collect(
     }
     let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
     config.fovea_margin = cfg.fovea_margin;
-    config.collection = collection_settings(cfg, "gcda sim collect");
+    config.collection = cfg.collection_settings("gcda sim collect");
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
@@ -439,36 +439,6 @@ pub fn collect(
         scores: report.scores,
         refused_ticks: report.refused_ticks,
     })
-}
-
-/// The settings of `cfg` that shape the scenes (all but the hard-to-reach case, which one dataset
-/// may mix) and who made the episodes (`gcda sim collect`, `gcda run --record`), as recorded in
-/// `meta/gcda.json`'s `collection`: an append made otherwise is refused, so rollouts never join
-/// demonstrations, nor episodes of other scenes.
-pub fn collection_settings(
-    cfg: &CollectConfig,
-    producer: &str,
-) -> std::collections::BTreeMap<String, String> {
-    let t = &cfg.task;
-    let concave = t.world.gripper.left == gcda_sim::world::GripperConfig::concave_left();
-    [
-        ("producer", producer.to_string()),
-        ("backdrop", format!("{:?}", t.backdrop).to_lowercase()),
-        ("object", format!("{:?}", t.thin).to_lowercase()),
-        ("concave-left", concave.to_string()),
-        (
-            "distractors",
-            format!("{}-{}", t.distractors[0], t.distractors[1]),
-        ),
-        (
-            "banana-seed",
-            t.banana_seed
-                .map_or_else(|| "per episode".to_string(), |s| s.to_string()),
-        ),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect()
 }
 
 /// Refuses to append to `out` unless every episode in it is a demonstration of `subtask` of

@@ -1,4 +1,4 @@
-//! `gcda run --oracle-gaze`: the trained networks with the gaze predictor replaced by the
+//! `--oracle-gaze`: the trained networks with the gaze predictor replaced by the
 //! simulator's eye tracker fixating the task's target, for failure analysis.
 //!
 //! A diagnostic, not a method: it answers "would the action networks succeed if the fovea were
@@ -10,7 +10,6 @@
 //! Where the scene has no such point the trained gaze predictor is used. Scores measured this way
 //! are never GC-DA's scores.
 
-use gcda_policy::deploy::TrainedProvider;
 use gcda_runtime::{PolicyError, PolicyInput, PolicyOutput, PolicyProvider, SubtaskPolicy};
 use gcda_types::{ActionType, Gaze, HardToReachCase, StereoImage, SubtaskId};
 use std::cell::Cell;
@@ -23,14 +22,14 @@ pub type GazeSlot = Rc<Cell<Option<Gaze>>>;
 /// A [`PolicyProvider`] that is its own [`SubtaskPolicy`]: every network call goes to the trained
 /// policy of the current subtask except the gaze, which comes from the slot.
 pub struct OracleGazeProvider<'a> {
-    inner: &'a mut TrainedProvider,
+    inner: &'a mut dyn PolicyProvider,
     slot: GazeSlot,
     subtask: Option<SubtaskId>,
 }
 
 impl<'a> OracleGazeProvider<'a> {
     /// Wraps `inner`; the gaze is read from `slot`.
-    pub fn new(inner: &'a mut TrainedProvider, slot: GazeSlot) -> Self {
+    pub fn new(inner: &'a mut dyn PolicyProvider, slot: GazeSlot) -> Self {
         Self {
             inner,
             slot,
