@@ -493,15 +493,26 @@ impl Dataset {
                     ),
                 ));
             }
-            if e.from_index != expect_from
-                || e.to_index < e.from_index
-                || e.to_index - e.from_index != e.length
-            {
+            if e.from_index != expect_from {
+                let after = if k == 0 {
+                    "the first episode starts at frame 0".to_string()
+                } else {
+                    format!("episode {} ends at frame {expect_from}", k - 1)
+                };
                 return Err(DataError::order(
                     &p,
                     format!(
-                        "episode {k}: dataset_from_index {} / dataset_to_index {} / length {} not contiguous (expected from {expect_from})",
-                        e.from_index, e.to_index, e.length
+                        "episode {k}: dataset_from_index is {}, expected {expect_from} ({after}: episodes follow each other without gaps)",
+                        e.from_index
+                    ),
+                ));
+            }
+            if e.to_index < e.from_index || e.to_index - e.from_index != e.length {
+                return Err(DataError::order(
+                    &p,
+                    format!(
+                        "episode {k}: dataset_to_index {} - dataset_from_index {} is not its length {}",
+                        e.to_index, e.from_index, e.length
                     ),
                 ));
             }

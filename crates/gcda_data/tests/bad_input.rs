@@ -316,6 +316,25 @@ fn out_of_order_episodes_and_rows_are_named() {
         "{e}"
     );
 
+    // An episode that does not start where the one before it ended.
+    let (_t, root) = copy(true);
+    rewrite_parquet(&root.join("meta/episodes/chunk-000/file-001.parquet"), |b| {
+        let from = b
+            .column_by_name("dataset_from_index")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::Int64Array>()
+            .unwrap()
+            .clone();
+        let shifted: arrow_array::Int64Array = from.values().iter().map(|v| Some(v + 1)).collect();
+        replace_column(b, "dataset_from_index", Arc::new(shifted))
+    });
+    let e = Dataset::open(&root).unwrap_err().to_string();
+    assert!(
+        e.contains("episode 1: dataset_from_index is") && e.contains("(episode 0 ends at frame"),
+        "{e}"
+    );
+
     // A data row whose `index` is wrong.
     let (_t, root) = copy(true);
     rewrite_parquet(&root.join(data0()), |b| {

@@ -120,7 +120,7 @@ impl ConvClassifierConfig {
         if self.n_classes < 2 || self.n_classes > MAX_CLASSES {
             return Err(PolicyError::Config {
                 network: "ConvClassifierConfig",
-                field: "n_classes",
+                field: "n_classes".into(),
                 reason: format!("{} is outside 2..={MAX_CLASSES}", self.n_classes),
             });
         }
@@ -252,7 +252,7 @@ impl AnnotationClassifierConfig {
         {
             return Err(PolicyError::Config {
                 network: "AnnotationClassifierConfig",
-                field: "channels/d_hidden/n_classes",
+                field: "channels/d_hidden/n_classes".into(),
                 reason: format!("bad sizes in {self:?}"),
             });
         }

@@ -106,7 +106,7 @@ impl VisionConfig {
         if in_channels != STEREO_CHANNELS {
             return Err(PolicyError::Config {
                 network,
-                field: "vision.in_channels",
+                field: format!("{at}.in_channels"),
                 reason: format!("{in_channels}, expected 6 (stereo RGB)"),
             });
         }
@@ -169,7 +169,7 @@ pub fn check_image_wh(network: &'static str, field: &'static str, wh: [usize; 2]
     if wh.iter().any(|&s| s == 0 || s > MAX_IMAGE_SIDE) {
         return Err(PolicyError::Config {
             network,
-            field,
+            field: field.into(),
             reason: format!("{}x{} is outside 1..={MAX_IMAGE_SIDE} per side", wh[0], wh[1]),
         });
     }
@@ -181,7 +181,7 @@ pub fn check_count(network: &'static str, field: &'static str, value: usize, max
     if value == 0 || value > max {
         return Err(PolicyError::Config {
             network,
-            field,
+            field: field.into(),
             reason: format!("{value} is outside 1..={max}"),
         });
     }
@@ -295,5 +295,31 @@ pub fn keypoint_encoder(width: usize, keypoints: usize) -> KeypointEncoderConfig
             conv(keypoints, 1),
         ],
         initial_temperature: 1.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mono_encoder_is_refused_naming_the_field_by_its_path() {
+        let mono = VisionConfig::Foveated(ResNetConfig {
+            in_channels: 3,
+            ..resnet_tiny()
+        });
+        let e = mono
+            .validate("GlobalActionConfig", "vision.foveated")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("GlobalActionConfig")
+                && e.contains("`vision.foveated.in_channels`")
+                && e.contains("expected 6"),
+            "{e}"
+        );
+        VisionConfig::Foveated(resnet_tiny())
+            .validate("LocalActionConfig", "resnet")
+            .unwrap();
     }
 }

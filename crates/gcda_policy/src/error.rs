@@ -14,8 +14,8 @@ pub enum PolicyError {
     Config {
         /// The network (`GazePredictorConfig`, ...).
         network: &'static str,
-        /// The offending field.
-        field: &'static str,
+        /// The offending field, as its JSON path in the config.
+        field: String,
         /// Why.
         reason: String,
     },

@@ -149,7 +149,7 @@ impl GazeWhitening {
         const D: usize = GAZE_DIM;
         let bad = |reason: String| PolicyError::Config {
             network: "GazePredictorConfig",
-            field: "whitening",
+            field: "whitening".into(),
             reason,
         };
         if self
@@ -265,7 +265,7 @@ impl GazePredictorConfig {
         if self.mode_iters > MAX_MODE_ITERS {
             return Err(PolicyError::Config {
                 network: NET,
-                field: "mode_iters",
+                field: "mode_iters".into(),
                 reason: format!("{} > {MAX_MODE_ITERS}", self.mode_iters),
             });
         }
@@ -279,14 +279,14 @@ impl GazePredictorConfig {
         if !(w.is_finite() && w >= 0.0) {
             return Err(PolicyError::Config {
                 network: NET,
-                field: "keypoint_loss_weight",
+                field: "keypoint_loss_weight".into(),
                 reason: format!("{w} (expected a finite number >= 0)"),
             });
         }
         if w > 0.0 && self.encoder.out_dim() < 2 * 2 {
             return Err(PolicyError::Config {
                 network: NET,
-                field: "keypoint_loss_weight",
+                field: "keypoint_loss_weight".into(),
                 reason: format!(
                     "{w} needs at least 2 feature points (one per eye), the encoder has {}",
                     self.encoder.out_dim() / 2

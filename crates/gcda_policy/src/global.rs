@@ -227,10 +227,10 @@ impl GlobalActionConfig {
             crate::common::VisionConfig::Global(_) => "vision.global",
         };
         self.vision.validate("GlobalActionConfig", at)?;
-        let bad = |field, reason: String| {
+        let bad = |field: &str, reason: String| {
             Err(PolicyError::Config {
                 network: "GlobalActionConfig",
-                field,
+                field: field.into(),
                 reason,
             })
         };
