@@ -210,6 +210,10 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--banana-seed", "`pick-coin` has no banana"],
         ),
         (
+            [&banana_collect("grasp-neck")[..], &["--aim-error-mm", "30"]].concat(),
+            &["--aim-error-mm", "only pick-coin", "`grasp-neck`"],
+        ),
+        (
             [&collect[..], &["--episodes", "1", "--concave-left"]].concat(),
             &["--concave-left", "right hand alone"],
         ),

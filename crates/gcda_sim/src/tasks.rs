@@ -68,6 +68,12 @@ pub struct TaskConfig {
     pub backdrop: objects::Backdrop,
     /// Finger force cap used for PickCoin, newtons.
     pub thin_grip_force_n: f32,
+    /// PickCoin: how far (metres, per horizontal axis, uniform) the operator's global motion aims
+    /// beside the object before the reactive phase corrects it. The default, 6 mm, makes the
+    /// reactive phase a near-vertical descent, so a local-action network trained on it never sees a
+    /// hand that arrives beside the coin, which is where a learned global action leaves it
+    /// (35-50 mm off in closed loop, `docs/benchmarks.md`); a wider aim teaches it to correct.
+    pub thin_aim_error_m: f32,
     /// Finger force cap used for GraspNeck, newtons (the neck breaks at 8-10 N of squeeze).
     pub neck_grip_force_n: f32,
     /// Fewest and most distractors on the table.
@@ -98,6 +104,7 @@ impl Default for TaskConfig {
             thin: ThinKind::Coin,
             backdrop: objects::Backdrop::Known,
             thin_grip_force_n: THIN_GRIP_FORCE_N,
+            thin_aim_error_m: 0.006,
             neck_grip_force_n: 4.0,
             distractors: [0, 3],
             max_ticks: 60,
@@ -598,10 +605,11 @@ fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
         ThinKind::Coin => right0.pose.euler_rad[2] + rng.random_range(-0.3..0.3),
     };
     let goal_rot = pose_to_iso(&tool_down([0.0; 3], yaw_goal)).rotation;
-    // The operator aims at the object, a few millimetres off, and some height above it.
+    // The operator aims beside the object (`thin_aim_error_m`) and some height above it.
+    let e = cfg.thin_aim_error_m;
     let aim = Vector::new(
-        xy[0] + rng.random_range(-0.006..0.006),
-        xy[1] + rng.random_range(-0.006..0.006),
+        xy[0] + rng.random_range(-e..e),
+        xy[1] + rng.random_range(-e..e),
         rng.random_range(0.035..0.07),
     );
     let preshape = rng.random_range(0.0..0.2);

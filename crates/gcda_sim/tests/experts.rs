@@ -207,3 +207,35 @@ fn sink_errors_stop_the_collection() {
         "{unsupported}"
     );
 }
+
+/// The PickCoin operator's aim error: by default its global motion ends within millimetres of the
+/// coin; `thin_aim_error_m` makes it arrive centimetres beside it, and the reactive phase still
+/// corrects the hand onto the coin.
+#[test]
+fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
+    // Mean lateral distance from the grasp of the hand's first position within 5 cm of the table
+    // (the aim lies 3.5-7 cm above it), and the successes, over 12 episodes.
+    let spread = |aim_m: f32| {
+        let mut cfg = no_images();
+        cfg.task.thin_aim_error_m = aim_m;
+        let (mut sum, mut ok) = (0f32, 0);
+        for i in 0..12 {
+            let o = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, episode_seed(77, i), &cfg).unwrap();
+            ok += usize::from(o.score > 0.5);
+            let frames = &o.episode.frames;
+            let grasp = frames[o.episode.meta.goal_frame].state.right.pose.position_m;
+            let at = frames
+                .iter()
+                .map(|f| f.state.right.pose.position_m)
+                .find(|p| p[2] <= 0.05)
+                .unwrap();
+            sum += (at[0] - grasp[0]).hypot(at[1] - grasp[1]);
+        }
+        (sum / 12.0, ok)
+    };
+    let (narrow, ok_narrow) = spread(0.006);
+    let (wide, ok_wide) = spread(0.03);
+    assert!(narrow < 0.006, "default aim: {narrow} m");
+    assert!(wide > 0.010, "30 mm aim: {wide} m");
+    assert!(ok_narrow >= 11 && ok_wide >= 11, "{ok_narrow}/12, {ok_wide}/12");
+}

@@ -178,6 +178,12 @@ pub enum SimCommand {
         /// [default: 0-3; move-bowl at most 2]
         #[arg(long, value_parser = parse_distractors)]
         distractors: Option<[usize; 2]>,
+        /// PickCoin: how far the operator's global motion aims beside the coin, per horizontal
+        /// axis, millimetres (uniform), before its reactive phase corrects it. Wider than the
+        /// default teaches a local-action network to correct a hand that arrives beside the coin,
+        /// as a learned global action leaves it. [default: 6]
+        #[arg(long, value_parser = super::parse_positive_f32)]
+        aim_error_mm: Option<f32>,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move
         /// the crop the way the predicted gaze's error moves it at run time (`gcda train
         /// --crop-shift-px`). 0: the crop alone. Appending to a dataset needs its margin.
@@ -265,6 +271,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             case,
             banana_seed,
             distractors,
+            aim_error_mm,
             fovea_margin,
             scene,
         } => {
@@ -275,11 +282,17 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             if banana_seed.is_some() && *task != TaskId::Banana {
                 bail!("--banana-seed: `{task}` has no banana");
             }
+            if aim_error_mm.is_some() && *subtask != SubtaskId::PickCoin {
+                bail!("--aim-error-mm: only pick-coin's operator aims beside a coin, not `{subtask}`'s");
+            }
             let mut cfg = CollectConfig::new(preset.preset());
             cfg.fovea_margin = *fovea_margin;
             scene.apply(&mut cfg);
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
+            if let Some(mm) = aim_error_mm {
+                cfg.task.thin_aim_error_m = mm / 1000.0;
+            }
             if let Some(d) = distractors {
                 if *task == TaskId::MoveBowl && d[1] > 2 {
                     bail!(
