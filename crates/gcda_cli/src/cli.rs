@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 /// Record demonstrations (in the built-in simulator or imported from LeRobot), annotate global/local
 /// actions, train every network a subtask needs, run Algorithm 1 on a robot, evaluate.
 #[derive(Debug, Parser)]
-#[command(name = "gcda", version, about, long_about = None, propagate_version = true)]
+#[command(name = "gcda", version = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("GCDA_COMMIT"), ")"), about, long_about = None, propagate_version = true)]
 pub struct Cli {
     /// More log output (-v info, -vv debug). `GCDA_LOG` overrides (tracing filter syntax).
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]

@@ -115,7 +115,7 @@ fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
     let heading = format!(
         "# Ablation study (the paper's Table IV)\n\n`gcda eval ablation`, {} trials per cell on scenes from seed {}, \
          camera preset `{}`, at most {} ticks per subtask, controller: idle arm {}, close-at {}, ATC frames {}. \
-         gcda {}.",
+         gcda {} (commit {}).",
         args.trials,
         args.seed,
         preset.name,
@@ -126,6 +126,7 @@ fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
             .map_or_else(|| "unset".into(), |v| v.to_string()),
         args.controller.atc_frames,
         env!("CARGO_PKG_VERSION"),
+        env!("GCDA_COMMIT"),
     );
     let mut cells: Vec<Cell> = Vec::new();
     let write_report = |cells: &[Cell]| -> anyhow::Result<()> {

@@ -298,8 +298,11 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let _ = writeln!(md, "# gcda quickstart\n");
     let _ = writeln!(
         md,
-        "Task {task}, subtask {subtask}, preset `{}`, seed {}.\n",
-        preset.name, args.seed
+        "Task {task}, subtask {subtask}, preset `{}`, seed {}; gcda {} (commit {}).\n",
+        preset.name,
+        args.seed,
+        env!("CARGO_PKG_VERSION"),
+        env!("GCDA_COMMIT")
     );
     let _ = writeln!(md, "| stage | result |\n|---|---|");
     let _ = writeln!(
