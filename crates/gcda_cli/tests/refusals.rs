@@ -210,8 +210,8 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--banana-seed", "`pick-coin` has no banana"],
         ),
         (
-            [&banana_collect("grasp-neck")[..], &["--aim-error-mm", "30"]].concat(),
-            &["--aim-error-mm", "only pick-coin", "`grasp-neck`"],
+            [&banana_collect("peel-neck")[..], &["--aim-error-mm", "30"]].concat(),
+            &["--aim-error-mm", "pick-coin and grasp-neck", "`peel-neck`"],
         ),
         (
             [&collect[..], &["--episodes", "1", "--concave-left"]].concat(),

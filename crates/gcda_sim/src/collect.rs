@@ -80,8 +80,8 @@ impl CollectConfig {
         // Recorded only where it differs from the default, so datasets of the default compare
         // equal to those collected before the setting existed.
         .chain(
-            (t.thin_aim_error_m != TaskConfig::default().thin_aim_error_m)
-                .then(|| ("aim-error-mm", format!("{}", t.thin_aim_error_m * 1000.0))),
+            (t.aim_error_m != tasks::DEFAULT_AIM_ERROR_M)
+                .then(|| ("aim-error-mm", format!("{}", t.aim_error_m * 1000.0))),
         )
         .map(|(k, v)| (k.to_string(), v))
         .collect()

@@ -56,6 +56,10 @@ pub(crate) const GRIP_CONTACT_HZ: f32 = 150.0;
 /// Damping ratio of those contacts (rapier: 10).
 pub(crate) const GRIP_CONTACT_DAMPING: f32 = 5.0;
 
+/// The default of [`TaskConfig::aim_error_m`]: the operator's global motion ends within 6 mm (per
+/// horizontal axis) of the coin or the neck.
+pub const DEFAULT_AIM_ERROR_M: f32 = 0.006;
+
 /// Options of the task generators.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TaskConfig {
@@ -68,12 +72,13 @@ pub struct TaskConfig {
     pub backdrop: objects::Backdrop,
     /// Finger force cap used for PickCoin, newtons.
     pub thin_grip_force_n: f32,
-    /// PickCoin: how far (metres, per horizontal axis, uniform) the operator's global motion aims
-    /// beside the object before the reactive phase corrects it. The default, 6 mm, makes the
-    /// reactive phase a near-vertical descent, so a local-action network trained on it never sees a
-    /// hand that arrives beside the coin, which is where a learned global action leaves it
-    /// (35-50 mm off in closed loop, `docs/benchmarks.md`); a wider aim teaches it to correct.
-    pub thin_aim_error_m: f32,
+    /// PickCoin and GraspNeck: how far (metres, per horizontal axis, uniform) the operator's
+    /// global motion aims beside the coin or the neck before the reactive phase corrects it. The
+    /// default, [`DEFAULT_AIM_ERROR_M`], makes the reactive phase a near-straight descent, so a
+    /// local-action network trained on it never sees a hand that arrives beside its target, which
+    /// is where a learned global action leaves it (PickCoin: 35-50 mm off in closed loop,
+    /// `docs/benchmarks.md`); a wider aim teaches it to correct.
+    pub aim_error_m: f32,
     /// Finger force cap used for GraspNeck, newtons (the neck breaks at 8-10 N of squeeze).
     pub neck_grip_force_n: f32,
     /// Fewest and most distractors on the table.
@@ -104,7 +109,7 @@ impl Default for TaskConfig {
             thin: ThinKind::Coin,
             backdrop: objects::Backdrop::Known,
             thin_grip_force_n: THIN_GRIP_FORCE_N,
-            thin_aim_error_m: 0.006,
+            aim_error_m: DEFAULT_AIM_ERROR_M,
             neck_grip_force_n: 4.0,
             distractors: [0, 3],
             max_ticks: 60,
@@ -605,8 +610,8 @@ fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
         ThinKind::Coin => right0.pose.euler_rad[2] + rng.random_range(-0.3..0.3),
     };
     let goal_rot = pose_to_iso(&tool_down([0.0; 3], yaw_goal)).rotation;
-    // The operator aims beside the object (`thin_aim_error_m`) and some height above it.
-    let e = cfg.thin_aim_error_m;
+    // The operator aims beside the object (`aim_error_m`) and some height above it.
+    let e = cfg.aim_error_m;
     let aim = Vector::new(
         xy[0] + rng.random_range(-e..e),
         xy[1] + rng.random_range(-e..e),
@@ -790,7 +795,12 @@ impl Expert for GraspNeckExpert {
 /// GraspNeck's expert from the world as it is (the banana in the left hand, which holds at
 /// `left`): approach to 5-8 cm above the neck's tip along its axis, then the closed-loop last
 /// inch and the grasp.
-fn grasp_neck_expert(world: &World, rng: &mut ChaCha8Rng, left: ArmTarget) -> GraspNeckExpert {
+fn grasp_neck_expert(
+    world: &World,
+    rng: &mut ChaCha8Rng,
+    left: ArmTarget,
+    aim_error_m: f32,
+) -> GraspNeckExpert {
     let start = world.tool_iso(ArmSide::Right);
     let (tip, axis, _) = GraspNeckExpert::neck(world);
     let yaw_ref = Rotation::from_rotation_z(rng.random_range(-0.4..0.4)) * (start.rotation * Vector::X);
@@ -807,8 +817,8 @@ fn grasp_neck_expert(world: &World, rng: &mut ChaCha8Rng, left: ArmTarget) -> Gr
     let aim = tip
         + axis * expert.pre_height_m
         + Vector::new(
-            rng.random_range(-0.006..0.006),
-            rng.random_range(-0.006..0.006),
+            rng.random_range(-aim_error_m..aim_error_m),
+            rng.random_range(-aim_error_m..aim_error_m),
             0.0,
         );
     let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
@@ -819,7 +829,12 @@ fn grasp_neck_expert(world: &World, rng: &mut ChaCha8Rng, left: ArmTarget) -> Gr
 
 /// GraspNeck's expert for the consecutive run ([`consecutive`]), from the world as PickUp left it.
 fn grasp_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Box<dyn Expert> {
-    Box::new(grasp_neck_expert(world, rng, hold(world, ArmSide::Left)))
+    Box::new(grasp_neck_expert(
+        world,
+        rng,
+        hold(world, ArmSide::Left),
+        DEFAULT_AIM_ERROR_M,
+    ))
 }
 
 fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
@@ -872,7 +887,7 @@ fn setup_grasp_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> 
     let h = Bimanual::new(ArmTarget::from(left0), ArmTarget::from(right0));
     world.step_tick(&h)?;
     let start = world.tool_iso(ArmSide::Right);
-    let expert = grasp_neck_expert(&world, &mut rng, ArmTarget::from(left0));
+    let expert = grasp_neck_expert(&world, &mut rng, ArmTarget::from(left0), cfg.aim_error_m);
     Ok(TaskSetup {
         look_start_m: start.translation,
         world,

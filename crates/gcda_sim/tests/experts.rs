@@ -209,7 +209,7 @@ fn sink_errors_stop_the_collection() {
 }
 
 /// The PickCoin operator's aim error: by default its global motion ends within millimetres of the
-/// coin; `thin_aim_error_m` makes it arrive centimetres beside it, and the reactive phase still
+/// coin; `aim_error_m` makes it arrive centimetres beside it, and the reactive phase still
 /// corrects the hand onto the coin.
 #[test]
 fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
@@ -217,7 +217,7 @@ fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
     // (the aim lies 3.5-7 cm above it), and the successes, over 12 episodes.
     let spread = |aim_m: f32| {
         let mut cfg = no_images();
-        cfg.task.thin_aim_error_m = aim_m;
+        cfg.task.aim_error_m = aim_m;
         let (mut sum, mut ok) = (0f32, 0);
         for i in 0..12 {
             let o = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, episode_seed(77, i), &cfg).unwrap();
@@ -238,4 +238,12 @@ fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
     assert!(narrow < 0.006, "default aim: {narrow} m");
     assert!(wide > 0.010, "30 mm aim: {wide} m");
     assert!(ok_narrow >= 11 && ok_wide >= 11, "{ok_narrow}/12, {ok_wide}/12");
+    // GraspNeck's operator aims the same way; its expert still grasps the neck.
+    let mut cfg = no_images();
+    cfg.task.aim_error_m = 0.03;
+    let rate = success_rate(TaskId::Banana, SubtaskId::GraspNeck, &cfg, 12, 78);
+    assert!(
+        rate >= 0.8,
+        "GraspNeck expert success with a 30 mm aim error: {rate}"
+    );
 }

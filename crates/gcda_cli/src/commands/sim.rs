@@ -178,10 +178,10 @@ pub enum SimCommand {
         /// [default: 0-3; move-bowl at most 2]
         #[arg(long, value_parser = parse_distractors)]
         distractors: Option<[usize; 2]>,
-        /// PickCoin: how far the operator's global motion aims beside the coin, per horizontal
-        /// axis, millimetres (uniform), before its reactive phase corrects it. Wider than the
-        /// default teaches a local-action network to correct a hand that arrives beside the coin,
-        /// as a learned global action leaves it. [default: 6]
+        /// PickCoin and GraspNeck: how far the operator's global motion aims beside the coin or
+        /// the neck, per horizontal axis, millimetres (uniform), before its reactive phase
+        /// corrects it. Wider than the default teaches a local-action network to correct a hand
+        /// that arrives beside its target, as a learned global action leaves it. [default: 6]
         #[arg(long, value_parser = super::parse_positive_f32)]
         aim_error_mm: Option<f32>,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move
@@ -282,8 +282,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             if banana_seed.is_some() && *task != TaskId::Banana {
                 bail!("--banana-seed: `{task}` has no banana");
             }
-            if aim_error_mm.is_some() && *subtask != SubtaskId::PickCoin {
-                bail!("--aim-error-mm: only pick-coin's operator aims beside a coin, not `{subtask}`'s");
+            if aim_error_mm.is_some() && !matches!(subtask, SubtaskId::PickCoin | SubtaskId::GraspNeck) {
+                bail!(
+                    "--aim-error-mm: only the operators of pick-coin and grasp-neck aim beside their target, not `{subtask}`'s"
+                );
             }
             let mut cfg = CollectConfig::new(preset.preset());
             cfg.fovea_margin = *fovea_margin;
@@ -291,7 +293,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;
             if let Some(mm) = aim_error_mm {
-                cfg.task.thin_aim_error_m = mm / 1000.0;
+                cfg.task.aim_error_m = mm / 1000.0;
             }
             if let Some(d) = distractors {
                 if *task == TaskId::MoveBowl && d[1] > 2 {
