@@ -12,6 +12,7 @@ use crate::stats::SubtaskSummary;
 use crate::trials::Trial;
 use gcda_types::SubtaskId;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// Where one cell stands.
@@ -157,7 +158,7 @@ pub fn report_markdown(
 }
 
 /// A grouped bar chart of the mean scores (one group per subtask, one bar per method) with the
-/// paper's value of each cell as a black tick, written as PNG.
+/// paper's value of each cell as a black tick, written as PNG (the legend above 1.0).
 pub fn plot_png(path: &Path, methods: &[String], subtasks: &[SubtaskId], cells: &[Cell]) -> Result<()> {
     let err = |e: &dyn std::fmt::Display| EvalError::Plot {
         path: path.to_path_buf(),
@@ -175,19 +176,28 @@ pub fn plot_png(path: &Path, methods: &[String], subtasks: &[SubtaskId], cells: 
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..groups, 0.0..1.05)
+        .build_cartesian_2d(0.0..groups, 0.0..1.3)
         .map_err(|e| err(&e))?;
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(subtasks.len().max(1))
-        .x_label_formatter(&|x| {
-            let k = x.floor() as usize;
-            subtasks.get(k).map_or_else(String::new, |s| s.name().to_string())
-        })
+        .x_labels(0)
+        .y_labels(14)
+        .light_line_style(WHITE)
         .y_desc("mean score")
         .draw()
         .map_err(|e| err(&e))?;
+    // Each group's subtask under its centre.
+    let label_style = TextStyle::from(("sans-serif", 14).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+    for (g, s) in subtasks.iter().enumerate() {
+        let (px, py) = chart.backend_coord(&(g as f64 + 0.5, 0.0));
+        root.draw(&Text::new(
+            s.name().to_string(),
+            (px, py + 6),
+            label_style.clone(),
+        ))
+        .map_err(|e| err(&e))?;
+    }
     let n = methods.len().max(1) as f64;
     let bar = 0.8 / n;
     for (k, m) in methods.iter().enumerate() {
@@ -222,6 +232,7 @@ pub fn plot_png(path: &Path, methods: &[String], subtasks: &[SubtaskId], cells: 
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .draw()

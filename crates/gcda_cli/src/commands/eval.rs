@@ -169,10 +169,11 @@ fn prepare_run(
     }
     let Some(data_root) = &args.data else {
         return Ok(Err(format!(
-            "no trained run at {} (train it with `gcda train --method {} --subtask {} --out {}`, or pass --data)",
+            "no trained run at {} (train it with `gcda train --data DATA --task {} --subtask {} --method {} --out {}`, or pass --data)",
             run.display(),
-            method.name(),
+            task_of(subtask).name(),
             subtask.name(),
+            method.name(),
             run.display()
         )));
     };
