@@ -12,7 +12,7 @@ use crate::rollout::rollout_episodes;
 use crate::trace_plot::{TracePoint, write_trace_svg};
 use gcda_data::{DatasetConfig, DatasetWriter, ImageKind, WriterOptions};
 use gcda_runtime::{
-    ControllerConfig, PolicyProvider, PushConfig, Status, TaskController, TaskTick, run_task,
+    ControllerConfig, PolicyProvider, PushConfig, Status, TaskController, TaskTick, run_task_detected,
 };
 use gcda_sim::{CollectConfig, SimRobot};
 use gcda_types::{
@@ -44,6 +44,12 @@ pub struct TrialOptions<'a> {
     pub oracle_gaze: bool,
     /// The controller (its `max_steps` is the time limit of a subtask).
     pub controller: ControllerConfig,
+    /// End a learned subtask as soon as the simulator's scorer counts it a success
+    /// ([`gcda_runtime::run_task_detected`]): the paper's operator ended each trial once it had
+    /// succeeded, whatever the method, so a method that would go on past success (a reactive
+    /// global action with no end of its own) is scored as the paper scored it. Off: each
+    /// subtask ends as Algorithm 1 ends it.
+    pub success_detector: bool,
     /// The simulated scenes: camera preset (`task.world.preset`), backdrop, object, gripper.
     pub scene: &'a CollectConfig,
 }
@@ -194,6 +200,7 @@ pub fn closed_loop_trials(
         record,
         oracle_gaze,
         controller,
+        success_detector,
         scene: cfg,
     } = *options;
     let preset = options.preset();
@@ -277,23 +284,31 @@ pub fn closed_loop_trials(
         } else {
             &mut *provider
         };
-        let run = run_task(&mut robot, &mut clock, &mut task_controller, policies, &mut |r| {
-            if !r.subtask.spec().is_hand_crafted() {
-                scores.push(SubtaskScore {
-                    subtask: r.subtask,
-                    score: gcda_sim::score(r.subtask, &sim.borrow().world),
-                    status: r.status.clone(),
-                    ticks: r.ticks,
-                    final_state: sim.borrow().world.state(),
-                });
-            }
-            if hand_overs {
-                let world = &mut sim.borrow_mut().world;
-                gcda_sim::tasks::consecutive::hand_over(world, r.subtask, s, &cfg.task);
-            }
-            let next = subtasks.iter().position(|x| *x == r.subtask).map(|k| k + 1);
-            current.set(next.and_then(|k| subtasks.get(k)).copied());
-        });
+        let mut detect = |s: SubtaskId| success_detector && gcda_sim::score(s, &sim.borrow().world) > 0.5;
+        let run = run_task_detected(
+            &mut robot,
+            &mut clock,
+            &mut task_controller,
+            policies,
+            &mut detect,
+            &mut |r| {
+                if !r.subtask.spec().is_hand_crafted() {
+                    scores.push(SubtaskScore {
+                        subtask: r.subtask,
+                        score: gcda_sim::score(r.subtask, &sim.borrow().world),
+                        status: r.status.clone(),
+                        ticks: r.ticks,
+                        final_state: sim.borrow().world.state(),
+                    });
+                }
+                if hand_overs {
+                    let world = &mut sim.borrow_mut().world;
+                    gcda_sim::tasks::consecutive::hand_over(world, r.subtask, s, &cfg.task);
+                }
+                let next = subtasks.iter().position(|x| *x == r.subtask).map(|k| k + 1);
+                current.set(next.and_then(|k| subtasks.get(k)).copied());
+            },
+        );
         let safety_events = run
             .ticks
             .iter()

@@ -167,6 +167,9 @@ pub enum EndReason {
     GoalReached,
     /// A hand-crafted behaviour (Push*) finished.
     HandCrafted,
+    /// A success detector outside the policy (the paper's operator, who ended a trial once it
+    /// succeeded; in simulation the subtask's scorer) judged the subtask done.
+    SuccessDetected,
 }
 
 /// Where the subtask stands after a tick.

@@ -30,7 +30,7 @@ pub use error::{PolicyError, RuntimeError};
 pub use latch::ActionTypeLatch;
 pub use policy::{PolicyInput, PolicyOutput, SubtaskPolicy};
 pub use replay::Replay;
-pub use run::{SubtaskRun, TaskRun, TaskTick, run_subtask, run_task};
+pub use run::{SubtaskRun, TaskRun, TaskTick, run_subtask, run_task, run_task_detected};
 pub use safety::{SafetyConfig, SafetyEvent, SafetyFilter, WorkspaceBox};
 pub use sequencer::{PolicyProvider, PushConfig, SubtaskResult, TaskController, TaskDecision};
 pub use views::{Views, prepare_views};

@@ -9,12 +9,13 @@
 //! answering may not hear it) and the fault in the outcome; an unreachable target is a safety hold
 //! for that tick, not the end of the run.
 
-use crate::controller::{Status, SubtaskController, TickReport};
+use crate::controller::{EndReason, Status, SubtaskController, TickReport};
 use crate::policy::SubtaskPolicy;
 use crate::safety::SafetyEvent;
 use crate::sequencer::{PolicyProvider, SubtaskResult, TaskController, TaskDecision};
 use gcda_types::{CONTROL_HZ, Clock, Command, Observation, Robot, RobotError, SubtaskId};
 use serde::Serialize;
+use std::cell::RefCell;
 use std::time::Duration;
 
 /// The record of one subtask run.
@@ -69,7 +70,7 @@ pub fn run_subtask(
             report.safety_events.push(event);
             report.command = Command::Hold;
         },
-        |_| {},
+        |_| false,
     );
     let status = match fault {
         Some(reason) => Status::Aborted { reason },
@@ -88,6 +89,23 @@ pub fn run_task(
     provider: &mut dyn PolicyProvider,
     on_subtask_end: &mut dyn FnMut(&SubtaskResult),
 ) -> TaskRun {
+    run_task_detected(robot, clock, controller, provider, &mut |_| false, on_subtask_end)
+}
+
+/// [`run_task`] with a success detector outside the policy: after each tick's command has been
+/// sent, `detect(subtask)` is asked whether the learned subtask running now has succeeded; if it
+/// has, the subtask ends there as [`EndReason::SuccessDetected`] (the paper's operator ended a
+/// trial once it succeeded, whatever the method; in simulation the scorer can play that part,
+/// the same for every method) and the next subtask starts. Push* is never asked about.
+pub fn run_task_detected(
+    robot: &mut dyn Robot,
+    clock: &mut dyn Clock,
+    controller: &mut TaskController,
+    provider: &mut dyn PolicyProvider,
+    detect: &mut dyn FnMut(SubtaskId) -> bool,
+    on_subtask_end: &mut dyn FnMut(&SubtaskResult),
+) -> TaskRun {
+    let controller = RefCell::new(controller);
     let (ticks, robot_fault) = control_loop(
         robot,
         clock,
@@ -98,7 +116,7 @@ pub fn run_task(
                 report,
                 ended,
                 task_finished,
-            } = controller.decide(obs, provider);
+            } = controller.borrow_mut().decide(obs, provider);
             let tick = TaskTick {
                 subtask,
                 command: command.clone(),
@@ -114,25 +132,38 @@ pub fn run_task(
         |(_, ended)| {
             if let Some(r) = ended {
                 on_subtask_end(r);
+                return false;
+            }
+            let mut c = controller.borrow_mut();
+            let learned = c.current().filter(|s| !s.spec().is_hand_crafted());
+            match learned {
+                Some(s) if detect(s) => {
+                    if let Some(r) = c.end_current(EndReason::SuccessDetected) {
+                        on_subtask_end(&r);
+                    }
+                    c.is_finished()
+                }
+                _ => false,
             }
         },
     );
     TaskRun {
         ticks: ticks.into_iter().map(|(tick, _)| tick).collect(),
-        results: controller.results().to_vec(),
+        results: controller.borrow().results().to_vec(),
         robot_fault,
     }
 }
 
 /// The shared loop: `tick` turns an observation into (command, last tick?, record);
 /// `rejected` notes on the record that the robot refused the command and held instead; `sent` sees
-/// the record once the robot has been commanded (or has failed), before the next observation.
+/// the record once the robot has been commanded (or has failed), before the next observation, and
+/// may end the run there (`true`).
 fn control_loop<R>(
     robot: &mut dyn Robot,
     clock: &mut dyn Clock,
     mut tick: impl FnMut(&Observation) -> (Command, bool, R),
     mut rejected: impl FnMut(&mut R, SafetyEvent),
-    mut sent: impl FnMut(&R),
+    mut sent: impl FnMut(&R) -> bool,
 ) -> (Vec<R>, Option<String>) {
     let period = Duration::from_secs_f32(1.0 / CONTROL_HZ);
     let mut deadline = clock.now();
@@ -160,12 +191,12 @@ fn control_loop<R>(
             }
             Err(e) => Some(abort(robot, "command", e)),
         };
-        sent(&record);
+        let stop = sent(&record);
         records.push(record);
         if fault.is_some() {
             return (records, fault);
         }
-        if last {
+        if last || stop {
             return (records, None);
         }
         deadline += period;

@@ -142,6 +142,29 @@ impl TaskController {
         }
     }
 
+    /// Ends the learned subtask running now as done for `reason` (a success detector outside the
+    /// policy, [`EndReason::SuccessDetected`]) and moves on to the next subtask; `None` (nothing
+    /// changes) when none runs or Push* does.
+    pub fn end_current(&mut self, reason: EndReason) -> Option<SubtaskResult> {
+        let subtask = self.current()?;
+        if !matches!(self.phase, Phase::Learned(_)) {
+            return None;
+        }
+        let result = SubtaskResult {
+            subtask,
+            status: Status::Done { reason },
+            ticks: self.ticks_in_subtask,
+        };
+        self.results.push(result.clone());
+        self.enter(self.index + 1);
+        Some(result)
+    }
+
+    /// Whether every subtask has run or the task was stopped.
+    pub fn is_finished(&self) -> bool {
+        matches!(self.phase, Phase::Finished)
+    }
+
     fn enter(&mut self, index: usize) {
         self.index = index;
         self.ticks_in_subtask = 0;

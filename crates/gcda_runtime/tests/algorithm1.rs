@@ -184,6 +184,66 @@ impl gcda_runtime::PolicyProvider for Provider {
     }
 }
 
+/// A success detector outside the policy ends the learned subtask it judges done after that
+/// tick's command, as the scorer of a trial would; Push* is never asked about, and the run stops
+/// on the tick the last subtask is detected, with no extra tick.
+#[test]
+fn a_success_detector_ends_learned_subtasks_where_it_says_so() {
+    let mut robot = PointRobot::new(-0.2);
+    let mut peel = Scripted::new(0.0, &robot.seen);
+    peel.local_first = true;
+    let mut provider = Provider {
+        grasp: Scripted::new(0.1, &robot.seen),
+        peel,
+    };
+    let cfg = ControllerConfig::for_preset(VisionPreset::SIM);
+    let mut task = gcda_runtime::TaskController::with_subtasks(
+        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
+        cfg,
+        gcda_runtime::PushConfig::default(),
+    );
+    let mut asked = Vec::new();
+    let mut detect = |s: SubtaskId| {
+        asked.push(s);
+        asked.iter().filter(|x| **x == s).count() == 2
+    };
+    let mut ended = Vec::new();
+    let run = gcda_runtime::run_task_detected(
+        &mut robot,
+        &mut ManualClock::default(),
+        &mut task,
+        &mut provider,
+        &mut detect,
+        &mut |r| ended.push((r.subtask, r.ticks, r.status.clone())),
+    );
+    assert!(run.robot_fault.is_none());
+    let detected = Status::Done {
+        reason: EndReason::SuccessDetected,
+    };
+    let pushed = Status::Done {
+        reason: EndReason::HandCrafted,
+    };
+    assert_eq!(
+        ended,
+        vec![
+            (SubtaskId::GraspNeck, 2, detected.clone()),
+            (SubtaskId::Push, 3, pushed),
+            (SubtaskId::PeelNeck, 2, detected),
+        ]
+    );
+    assert_eq!(
+        asked,
+        [
+            SubtaskId::GraspNeck,
+            SubtaskId::GraspNeck,
+            SubtaskId::PeelNeck,
+            SubtaskId::PeelNeck
+        ]
+    );
+    assert_eq!(run.ticks.len(), 2 + 3 + 2, "no tick after the last detection");
+    assert!(task.current().is_none());
+}
+
 #[test]
 fn grasp_neck_push_peel_neck_run_in_sequence() {
     let mut robot = PointRobot::new(-0.2);

@@ -79,6 +79,12 @@ pub struct AblationArgs {
     /// Give up on a subtask after this many ticks (5 Hz; at least 1).
     #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::parse_count)]
     pub max_steps: usize,
+    /// End a subtask as soon as the simulator's scorer counts it a success, as the paper's
+    /// operator ended each trial once it had succeeded: the same detector for every method, so
+    /// a method with no end of its own (a reactive global action) is scored as the paper scored
+    /// it. `--success-detector false`: each subtask ends as Algorithm 1 ends it.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub success_detector: bool,
     /// How the controller treats the networks' output (the same for every method).
     #[command(flatten)]
     pub controller: ControllerArgs,
@@ -114,12 +120,17 @@ fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
     let scene = CollectConfig::new(preset);
     let heading = format!(
         "# Ablation study (the paper's Table IV)\n\n`gcda eval ablation`, {} trials per cell on scenes from seed {}, \
-         camera preset `{}`, at most {} ticks per subtask, controller: idle arm {}, close-at {}, ATC frames {}. \
+         camera preset `{}`, at most {} ticks per subtask, success detector {}, controller: idle arm {}, close-at {}, ATC frames {}. \
          gcda {} (commit {}).",
         args.trials,
         args.seed,
         preset.name,
         args.max_steps,
+        if args.success_detector {
+            "on (the simulator's scorer)"
+        } else {
+            "off"
+        },
         args.controller.idle_arm,
         args.controller
             .close_at
@@ -263,6 +274,7 @@ fn evaluate_cell(
         ("idle_arm", args.controller.idle_arm.to_string()),
         ("close_at", format!("{:?}", args.controller.close_at)),
         ("atc_frames", args.controller.atc_frames.to_string()),
+        ("success_detector", args.success_detector.to_string()),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -308,6 +320,7 @@ fn evaluate_cell(
                 trace: None,
                 record: None,
                 oracle_gaze: false,
+                success_detector: args.success_detector,
                 controller: ControllerConfig {
                     max_steps: args.max_steps,
                     ..args.controller.config(preset)

@@ -64,6 +64,11 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
+    /// End a subtask as soon as the simulator's scorer counts it a success, as the paper's
+    /// operator ended each trial once it had succeeded (the same for every method). Default: each
+    /// subtask ends as Algorithm 1 ends it (trajectory end, gripper closed, NSC, time-out).
+    #[arg(long)]
+    pub success_detector: bool,
     /// How the controller treats the networks' output.
     #[command(flatten)]
     pub controller: ControllerArgs,
@@ -176,6 +181,9 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`gcda_eval::oracle`]).
     pub oracle_gaze: bool,
+    /// End a subtask once the simulator's scorer counts it a success
+    /// ([`gcda_eval::TrialOptions::success_detector`]).
+    pub success_detector: bool,
     /// The controller's switches.
     pub controller: ControllerArgs,
     /// Backdrop, object and gripper of the simulated scenes.
@@ -217,6 +225,7 @@ pub fn closed_loop_trials(
             trace: options.trace,
             record: options.record,
             oracle_gaze: options.oracle_gaze,
+            success_detector: options.success_detector,
             controller: ControllerConfig {
                 max_steps: options.max_steps,
                 ..options.controller.config(options.preset)
@@ -265,6 +274,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             rrd: args.rrd.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
+            success_detector: args.success_detector,
             controller: args.controller,
             scene: args.scene,
         },
