@@ -210,6 +210,23 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--banana-seed", "`pick-coin` has no banana"],
         ),
         (
+            [
+                "train",
+                "--data",
+                "data",
+                "--task",
+                "pick-coin",
+                "--subtask",
+                "pick-coin",
+                "--out",
+                "run",
+                "--erase-prob",
+                "1.5",
+            ]
+            .to_vec(),
+            &["--erase-prob", "not a probability"],
+        ),
+        (
             [&banana_collect("peel-neck")[..], &["--aim-error-mm", "30"]].concat(),
             &["--aim-error-mm", "pick-coin and grasp-neck", "`peel-neck`"],
         ),

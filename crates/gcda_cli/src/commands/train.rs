@@ -94,6 +94,11 @@ pub struct TrainArgs {
     /// at run time. 0 disables it.
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px)]
     pub crop_shift_px: f32,
+    /// Probability of erasing one random rectangle (2-33 % of the image) per eye in every
+    /// training image (random erasing); the gaze predictor's images only with `--erase-gaze
+    /// true`. A few-pixel target (PickCoin's coin) can be erased with it. 0 disables it.
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_prob, value_parser = parse_probability)]
+    pub erase_prob: f32,
     /// Whether random erasing also applies to the gaze predictor's global image (`true`, the
     /// paper's augmentation of every network, or `false`: photometric jitter only, so no
     /// rectangle hides the few-pixel gaze target from one eye).
@@ -129,6 +134,15 @@ pub struct TrainArgs {
 }
 
 /// Verifies the checksums of the dataset of option `flag` at `path` (see `--skip-validation`).
+/// Value parser of a probability: a number in [0, 1].
+fn parse_probability(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not a probability in [0, 1]")),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 fn verify(flag: &str, path: &Path) -> anyhow::Result<()> {
     let verified = gcda_data::verify_checksums(path).with_context(|| {
         format!(
@@ -174,6 +188,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         gripper_action: args.gripper_action,
         augment: gcda_train::AugmentConfig {
             crop_shift_px: args.crop_shift_px,
+            erase_prob: args.erase_prob,
             erase_gaze: args.erase_gaze,
             gaze_shift_px: args.gaze_shift_px,
             ..Default::default()
