@@ -184,8 +184,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-/// SHA-256 over every file of a dataset directory (sorted relative paths, sizes and contents),
-/// as `sha256:<hex>`. Two datasets with the same fingerprint hold the same bytes.
+/// SHA-256 over every file of a directory (a dataset, a run; sorted relative paths, sizes and contents),
+/// as `sha256:<hex>`. Two directories with the same fingerprint hold the same bytes.
 pub fn dataset_fingerprint(root: &Path) -> Result<String> {
     let mut files = Vec::new();
     collect_files(root, root, &mut files)?;

@@ -20,7 +20,6 @@ use gcda_policy::deploy::{TrainedPolicy, TrainedProvider};
 use gcda_runtime::ControllerConfig;
 use gcda_sim::CollectConfig;
 use gcda_types::{SubtaskId, TaskId, VisionPreset};
-use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -147,7 +146,10 @@ fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
         let png = args.out.join("ablation.png");
         let tmp = args.out.join(".ablation.png.partial.png");
         plot_png(&tmp, &methods, &args.subtasks, cells)?;
-        std::fs::rename(&tmp, &png).with_context(|| format!("writing {}", png.display()))?;
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&tmp, &png))
+            .with_context(|| format!("writing {}", png.display()))?;
         Ok(())
     };
     for (&method, name) in args.methods.iter().zip(&methods) {
@@ -267,7 +269,8 @@ fn evaluate_cell(
         ("subtask", subtask.name().to_string()),
         ("method", method.name().to_string()),
         ("models", run.display().to_string()),
-        ("models_sha256", run_fingerprint(run)?),
+        // Every file of the run: its trials are never mixed with those of a run retrained in place.
+        ("models_sha256", gcda_train::dataset_fingerprint(run)?),
         ("seed", args.seed.to_string()),
         ("preset", preset.name.to_string()),
         ("max_steps", args.max_steps.to_string()),
@@ -332,27 +335,4 @@ fn evaluate_cell(
     }
     let trials = &store.trials()[..args.trials.min(store.trials().len())];
     Ok(Cell::evaluated(method.name(), subtask, trials))
-}
-
-/// SHA-256 over a run's manifest, normalizers and every network's best weights, so a cell's
-/// trials are never mixed with those of a run retrained in place.
-fn run_fingerprint(run: &Path) -> anyhow::Result<String> {
-    let mut files = vec![
-        run.join(gcda_policy::bundle::POLICY_FILE),
-        run.join(gcda_policy::bundle::NORMALIZERS_FILE),
-    ];
-    let models = run.join("models");
-    let mut nets: Vec<PathBuf> = std::fs::read_dir(&models)
-        .with_context(|| format!("reading {}", models.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path().join("best.safetensors")))
-        .filter(|p| p.is_file())
-        .collect();
-    nets.sort();
-    files.extend(nets);
-    let mut h = Sha256::new();
-    for f in files.iter().filter(|f| f.is_file()) {
-        h.update(f.strip_prefix(run).unwrap_or(f).to_string_lossy().as_bytes());
-        h.update(std::fs::read(f).with_context(|| format!("reading {}", f.display()))?);
-    }
-    Ok(format!("{:x}", h.finalize()))
 }
