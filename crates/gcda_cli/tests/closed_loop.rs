@@ -44,25 +44,16 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     let data = collect(tmp.path());
     let run = tmp.path().join("run");
     let summary = gcda_train::train(&TrainOptions {
-        data,
-        next_data: None,
-        task: TaskId::PickCoin,
-        subtask: SubtaskId::PickCoin,
-        preset: Preset::Tiny,
-        method: Method::GcDa,
-        out: run.clone(),
-        only: None,
-        resume: false,
         seed: 1,
         schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::PickCoin).with_epochs(1)),
-        progress: false,
-        stop_after: None,
-        goal_statistics: Default::default(),
-        trajectory_statistics: Default::default(),
-        gripper_action: Default::default(),
-        gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
-        local_force_torque: false,
-        augment: Default::default(),
+        ..TrainOptions::defaults(
+            data,
+            TaskId::PickCoin,
+            SubtaskId::PickCoin,
+            Preset::Tiny,
+            Method::GcDa,
+            run.clone(),
+        )
     })
     .unwrap();
     let names: Vec<&str> = summary.networks.iter().map(|n| n.name.as_str()).collect();

@@ -36,25 +36,17 @@ fn dataset() -> &'static Path {
 
 fn options(out: &Path, only: &[NetworkKind], epochs: usize) -> TrainOptions {
     TrainOptions {
-        data: dataset().to_path_buf(),
-        next_data: None,
-        task: TaskId::Banana,
-        subtask: SubtaskId::GraspNeck,
-        preset: Preset::Tiny,
-        method: Method::GcDa,
-        out: out.to_path_buf(),
         only: Some(only.to_vec()),
-        resume: false,
         seed: 7,
         schedule: Some(Schedule::for_preset(Preset::Tiny, SubtaskId::GraspNeck).with_epochs(epochs)),
-        progress: false,
-        stop_after: None,
-        goal_statistics: Default::default(),
-        trajectory_statistics: Default::default(),
-        gripper_action: Default::default(),
-        gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
-        local_force_torque: false,
-        augment: Default::default(),
+        ..TrainOptions::defaults(
+            dataset().to_path_buf(),
+            TaskId::Banana,
+            SubtaskId::GraspNeck,
+            Preset::Tiny,
+            Method::GcDa,
+            out.to_path_buf(),
+        )
     }
 }
 

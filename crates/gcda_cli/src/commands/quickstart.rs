@@ -222,24 +222,10 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     );
     let t_train = Instant::now();
     let summary = gcda_train::train(&TrainOptions {
-        data: data.clone(),
-        next_data: None,
-        task,
-        subtask,
-        preset: Preset::Sim,
-        method: Method::GcDa,
-        out: models.clone(),
-        only: None,
         resume: models.join("manifest.json").is_file(),
         seed: args.seed,
         schedule: Some(schedule),
         progress: true,
-        stop_after: None,
-        goal_statistics: Default::default(),
-        trajectory_statistics: Default::default(),
-        gripper_action: Default::default(),
-        gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
-        local_force_torque: false,
         // Without a margin there is no crop to shift (and `gcda train` would warn so).
         augment: gcda_train::AugmentConfig {
             crop_shift_px: if args.subtask.fovea_margin() > 0 {
@@ -249,6 +235,14 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             },
             ..Default::default()
         },
+        ..TrainOptions::defaults(
+            data.clone(),
+            task,
+            subtask,
+            Preset::Sim,
+            Method::GcDa,
+            models.clone(),
+        )
     })
     .context("training")?;
     let train_s = t_train.elapsed().as_secs_f64();
