@@ -210,20 +210,7 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--banana-seed", "`pick-coin` has no banana"],
         ),
         (
-            [
-                "train",
-                "--data",
-                "data",
-                "--task",
-                "pick-coin",
-                "--subtask",
-                "pick-coin",
-                "--out",
-                "run",
-                "--erase-prob",
-                "1.5",
-            ]
-            .to_vec(),
+            [&train[..], &["--erase-prob", "1.5"]].concat(),
             &["--erase-prob", "not a probability"],
         ),
         (

@@ -252,7 +252,7 @@ impl TaskController {
                 self.enter(self.index + 1);
             }
         }
-        let task_finished = matches!(self.phase, Phase::Finished);
+        let task_finished = self.is_finished();
         TaskDecision {
             subtask: Some(subtask),
             command,

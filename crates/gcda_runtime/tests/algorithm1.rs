@@ -184,24 +184,29 @@ impl gcda_runtime::PolicyProvider for Provider {
     }
 }
 
+/// GraspNeck, Push* and PeelNeck on the point robot with scripted networks (PeelNeck local first).
+fn grasp_push_peel() -> (PointRobot, Provider, gcda_runtime::TaskController) {
+    let robot = PointRobot::new(-0.2);
+    let mut peel = Scripted::new(0.0, &robot.seen);
+    peel.local_first = true;
+    let provider = Provider {
+        grasp: Scripted::new(0.1, &robot.seen),
+        peel,
+    };
+    let task = gcda_runtime::TaskController::with_subtasks(
+        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
+        ControllerConfig::for_preset(VisionPreset::SIM),
+        gcda_runtime::PushConfig::default(),
+    );
+    (robot, provider, task)
+}
+
 /// A success detector outside the policy ends the learned subtask it judges done after that
 /// tick's command, as the scorer of a trial would; Push* is never asked about, and the run stops
 /// on the tick the last subtask is detected, with no extra tick.
 #[test]
 fn a_success_detector_ends_learned_subtasks_where_it_says_so() {
-    let mut robot = PointRobot::new(-0.2);
-    let mut peel = Scripted::new(0.0, &robot.seen);
-    peel.local_first = true;
-    let mut provider = Provider {
-        grasp: Scripted::new(0.1, &robot.seen),
-        peel,
-    };
-    let cfg = ControllerConfig::for_preset(VisionPreset::SIM);
-    let mut task = gcda_runtime::TaskController::with_subtasks(
-        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
-        cfg,
-        gcda_runtime::PushConfig::default(),
-    );
+    let (mut robot, mut provider, mut task) = grasp_push_peel();
     let mut asked = Vec::new();
     let mut detect = |s: SubtaskId| {
         asked.push(s);
@@ -246,19 +251,7 @@ fn a_success_detector_ends_learned_subtasks_where_it_says_so() {
 
 #[test]
 fn grasp_neck_push_peel_neck_run_in_sequence() {
-    let mut robot = PointRobot::new(-0.2);
-    let mut peel = Scripted::new(0.0, &robot.seen);
-    peel.local_first = true;
-    let mut provider = Provider {
-        grasp: Scripted::new(0.1, &robot.seen),
-        peel,
-    };
-    let cfg = ControllerConfig::for_preset(VisionPreset::SIM);
-    let mut task = gcda_runtime::TaskController::with_subtasks(
-        vec![SubtaskId::GraspNeck, SubtaskId::Push, SubtaskId::PeelNeck],
-        cfg,
-        gcda_runtime::PushConfig::default(),
-    );
+    let (mut robot, mut provider, mut task) = grasp_push_peel();
     let mut ended = Vec::new();
     let run = gcda_runtime::run_task(
         &mut robot,
