@@ -76,8 +76,9 @@ pub struct TaskConfig {
     /// global motion aims beside the coin or the neck before the reactive phase corrects it. The
     /// default, [`DEFAULT_AIM_ERROR_M`], makes the reactive phase a near-straight descent, so a
     /// local-action network trained on it never sees a hand that arrives beside its target, which
-    /// is where a learned global action leaves it (PickCoin: 35-50 mm off in closed loop,
-    /// `docs/benchmarks.md`); a wider aim teaches it to correct.
+    /// is where a learned global action leaves it (PickCoin: 35-50 mm off in closed loop). A
+    /// wider aim puts such corrections into the demonstrations; on its own it did not make
+    /// PickCoin's local network correct sideways (30 mm: 0/50, `docs/benchmarks.md`).
     pub aim_error_m: f32,
     /// Finger force cap used for GraspNeck, newtons (the neck breaks at 8-10 N of squeeze).
     pub neck_grip_force_n: f32,

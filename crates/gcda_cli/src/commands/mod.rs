@@ -51,6 +51,15 @@ pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
     }
 }
 
+/// Value parser of a probability (`--erase-prob`): a number in [0, 1].
+pub fn parse_probability(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not a probability in [0, 1]")),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// Runs one parsed subcommand.
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {

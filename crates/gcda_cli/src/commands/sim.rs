@@ -180,8 +180,9 @@ pub enum SimCommand {
         distractors: Option<[usize; 2]>,
         /// PickCoin and GraspNeck: how far the operator's global motion aims beside the coin or
         /// the neck, per horizontal axis, millimetres (uniform), before its reactive phase
-        /// corrects it. Wider than the default teaches a local-action network to correct a hand
-        /// that arrives beside its target, as a learned global action leaves it. [default: 6]
+        /// corrects it, so the demonstrations show a hand arriving beside its target, as a
+        /// learned global action leaves it (on its own this did not make PickCoin's local network
+        /// correct sideways: docs/benchmarks.md). [default: 6]
         #[arg(long, value_parser = super::parse_positive_f32)]
         aim_error_mm: Option<f32>,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move

@@ -97,7 +97,7 @@ pub struct TrainArgs {
     /// Probability of erasing one random rectangle (2-33 % of the image) per eye in every
     /// training image (random erasing); the gaze predictor's images only with `--erase-gaze
     /// true`. A few-pixel target (PickCoin's coin) can be erased with it. 0 disables it.
-    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_prob, value_parser = parse_probability)]
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_prob, value_parser = super::parse_probability)]
     pub erase_prob: f32,
     /// Whether random erasing also applies to the gaze predictor's global image (`true`, the
     /// paper's augmentation of every network, or `false`: photometric jitter only, so no
@@ -134,15 +134,6 @@ pub struct TrainArgs {
 }
 
 /// Verifies the checksums of the dataset of option `flag` at `path` (see `--skip-validation`).
-/// Value parser of a probability: a number in [0, 1].
-fn parse_probability(s: &str) -> Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{v} is not a probability in [0, 1]")),
-        Err(e) => Err(format!("not a number: {e}")),
-    }
-}
-
 fn verify(flag: &str, path: &Path) -> anyhow::Result<()> {
     let verified = gcda_data::verify_checksums(path).with_context(|| {
         format!(
