@@ -20,6 +20,7 @@ pub mod mlp;
 pub mod norm;
 pub mod radam;
 pub mod spatial_softmax;
+#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod transformer;
 

@@ -336,8 +336,8 @@ impl TrainedPolicy {
         preset: crate::method::Preset,
         device: &Device,
     ) -> Result<Self, crate::PolicyError> {
-        use crate::method::{LocalNetConfig, Preset};
-        let spec = subtask.spec();
+        use crate::method::{LocalNetConfig, NetworkPlan, Preset};
+        let plan = NetworkPlan::new(subtask, method, preset, subtask.spec().uses_force_torque);
         let vision = match preset {
             Preset::Paper => gcda_types::VisionPreset::PAPER,
             Preset::Sim | Preset::Tiny => gcda_types::VisionPreset::SIM,
@@ -358,27 +358,24 @@ impl TrainedPolicy {
             trajectory: None,
             gripper_action: Default::default(),
         };
-        let classifier = |n| match preset {
-            Preset::Paper => ConvClassifierConfig::paper(n),
-            _ => ConvClassifierConfig::sim(n),
-        };
-        let gaze = match preset {
-            Preset::Paper => GazePredictorConfig::paper(),
-            _ => GazePredictorConfig::sim(),
-        };
-        let global_cfg = method.global_config(preset);
-        let global_image = match global_cfg.vision {
-            crate::common::VisionConfig::Global(_) => ImageInput::Global,
-            crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
-        };
         let mut local = BTreeMap::new();
-        if spec.has_local() {
-            let net = match method.local_config(preset, spec.uses_force_torque) {
+        if let Some(cfg) = plan.local {
+            let net = match cfg {
                 LocalNetConfig::Reactive(c) => Net::Local(Box::new(c.init(device)?)),
                 LocalNetConfig::Trajectory(c) => Net::Global(Box::new(c.init(device)?), ImageInput::Fovea),
             };
             local.insert(HardToReachCase::Normal.index(), net);
         }
+        let global = plan
+            .global
+            .map(|cfg| {
+                let image = match cfg.vision {
+                    crate::common::VisionConfig::Global(_) => ImageInput::Global,
+                    crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
+                };
+                cfg.init(device).map(|g| (g, image))
+            })
+            .transpose()?;
         Ok(Self {
             manifest: PolicyManifest {
                 task: String::new(),
@@ -388,14 +385,11 @@ impl TrainedPolicy {
             },
             norms,
             device: device.clone(),
-            gaze: Some(gaze.init(device)?),
-            global: spec
-                .has_global()
-                .then(|| global_cfg.init(device).map(|g| (g, global_image)))
-                .transpose()?,
+            gaze: Some(plan.gaze.init(device)?),
+            global,
             local,
-            atc: spec.needs_atc.then(|| classifier(2).init(device)).transpose()?,
-            nsc: spec.needs_nsc.then(|| classifier(2).init(device)).transpose()?,
+            atc: plan.atc.map(|c| c.init(device)).transpose()?,
+            nsc: plan.nsc.map(|c| c.init(device)).transpose()?,
             case: None,
         })
     }

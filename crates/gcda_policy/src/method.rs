@@ -1,10 +1,13 @@
 //! The methods of the paper's ablation table (Table "Ablation study details") as switches of the
 //! same network code. (i) Diffusion Policy is a different model family and is not built here.
 
+use crate::classifier::ConvClassifierConfig;
 use crate::common::MlpWidth;
 use crate::error::{PolicyError, Result};
+use crate::gaze::GazePredictorConfig;
 use crate::global::{GlobalActionConfig, GlobalOutputKind};
 use crate::local::LocalActionConfig;
+use gcda_types::SubtaskId;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -87,6 +90,65 @@ pub enum Preset {
     Sim,
     /// Test size.
     Tiny,
+}
+
+impl Preset {
+    /// The gaze predictor at this preset.
+    pub fn gaze_config(self) -> GazePredictorConfig {
+        match self {
+            Preset::Paper => GazePredictorConfig::paper(),
+            Preset::Sim => GazePredictorConfig::sim(),
+            Preset::Tiny => GazePredictorConfig::tiny(),
+        }
+    }
+
+    /// A foveated-image classifier of `n_classes` at this preset (ATC, NSC, case classifier).
+    pub fn classifier_config(self, n_classes: usize) -> ConvClassifierConfig {
+        match self {
+            Preset::Paper => ConvClassifierConfig::paper(n_classes),
+            Preset::Sim => ConvClassifierConfig::sim(n_classes),
+            Preset::Tiny => ConvClassifierConfig::tiny(n_classes),
+        }
+    }
+}
+
+/// The networks of one subtask's policy (Table I) under a method at a preset, with their
+/// configurations before training adapts image sizes and learning rates: what `gcda train` builds
+/// and what an untrained policy ([`crate::deploy::TrainedPolicy::fresh`]) runs, from one place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkPlan {
+    /// The gaze predictor (every subtask).
+    pub gaze: GazePredictorConfig,
+    /// The global-action network, unless the subtask is hand-crafted.
+    pub global: Option<GlobalActionConfig>,
+    /// The local-action network of Global->Local and Local->Global subtasks (one per
+    /// hard-to-reach case where the data has several).
+    pub local: Option<LocalNetConfig>,
+    /// The action-type classifier, where Table I says "ATC".
+    pub atc: Option<ConvClassifierConfig>,
+    /// The next-step classifier, where Table I says "NSC".
+    pub nsc: Option<ConvClassifierConfig>,
+    /// The hard-to-reach case classifier (three cases), for subtasks that have the cases; it is
+    /// trained only where the data holds more than one.
+    pub case: Option<ConvClassifierConfig>,
+}
+
+impl NetworkPlan {
+    /// The plan of `subtask` under `method` at `preset`; `force_torque` gives the local-action
+    /// network the right wrist's force/torque (Table I's Peel* rows, or a departure asked for).
+    pub fn new(subtask: SubtaskId, method: Method, preset: Preset, force_torque: bool) -> Self {
+        let spec = subtask.spec();
+        Self {
+            gaze: preset.gaze_config(),
+            global: spec.has_global().then(|| method.global_config(preset)),
+            local: spec
+                .has_local()
+                .then(|| method.local_config(preset, force_torque)),
+            atc: spec.needs_atc.then(|| preset.classifier_config(2)),
+            nsc: spec.needs_nsc.then(|| preset.classifier_config(2)),
+            case: spec.has_hard_to_reach_cases.then(|| preset.classifier_config(3)),
+        }
+    }
 }
 
 impl Method {
@@ -236,6 +298,26 @@ mod tests {
         }
         let err = "gcda".parse::<Method>().unwrap_err().to_string();
         assert!(err.contains("gc-da") && err.contains("dual-resolution"), "{err}");
+    }
+
+    #[test]
+    fn the_plan_follows_table_one() {
+        let grasp = NetworkPlan::new(SubtaskId::GraspNeck, Method::GcDa, Preset::Tiny, false);
+        assert_eq!(grasp.gaze, GazePredictorConfig::tiny());
+        assert_eq!(grasp.atc, Some(ConvClassifierConfig::tiny(2)));
+        assert!(grasp.global.is_some() && grasp.local.is_some());
+        assert!(grasp.nsc.is_none() && grasp.case.is_none());
+        let reach = NetworkPlan::new(SubtaskId::ReachRight, Method::GcDa, Preset::Sim, false);
+        assert_eq!(reach.nsc, Some(ConvClassifierConfig::sim(2)));
+        assert_eq!(reach.case, Some(ConvClassifierConfig::sim(3)));
+        let banana = NetworkPlan::new(SubtaskId::GraspBanana, Method::GcDa, Preset::Sim, false);
+        assert!(banana.local.is_none() && banana.atc.is_none() && banana.global.is_some());
+        let push = NetworkPlan::new(SubtaskId::Push, Method::GcDa, Preset::Sim, false);
+        assert!(push.global.is_none() && push.local.is_none());
+        match NetworkPlan::new(SubtaskId::PeelNeck, Method::GcDa, Preset::Sim, true).local {
+            Some(LocalNetConfig::Reactive(c)) => assert!(c.force_torque),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

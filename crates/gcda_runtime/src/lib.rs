@@ -11,7 +11,7 @@
 //!   out). The in-process loop and a policy server share it, so both give identical actions.
 //! - [`sequencer`]: [`TaskController`], the subtasks of a task in order (with the hand-crafted Push*).
 //! - [`replay`]: a recorded demonstration as a policy (the perfect imitation; tolerance bench).
-//! - [`testing`]: a kinematic point robot and scripted networks, for tests and examples.
+//! - `testing` (feature `testing`): a kinematic point robot and scripted networks, for tests.
 //! - [`run`]: the control loop against a [`gcda_types::Robot`] and a [`gcda_types::Clock`].
 
 pub mod controller;
@@ -22,6 +22,7 @@ pub mod replay;
 pub mod run;
 pub mod safety;
 pub mod sequencer;
+#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod views;
 

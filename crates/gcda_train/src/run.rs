@@ -15,7 +15,8 @@
 
 use crate::augment::{AugmentConfig, translated_gazes};
 use crate::batch::{
-    GoalStatistics, GripperAction, ImageSource, Item, LoaderSpec, TrajectoryStatistics, fit_normalizers,
+    GoalStatistics, GripperAction, ImageSource, Item, LoaderSpec, Normalizers, TrajectoryStatistics,
+    fit_normalizers,
 };
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError, io};
@@ -27,8 +28,7 @@ use crate::split::EpisodeSplit;
 use gcda_policy::Method;
 use gcda_policy::bundle::{Architecture, NetworkEntry, POLICY_FILE, PolicyManifest, Role};
 use gcda_policy::classifier::ConvClassifierConfig;
-use gcda_policy::gaze::GazePredictorConfig;
-use gcda_policy::method::{ActionKind, LocalNetConfig, Preset};
+use gcda_policy::method::{ActionKind, LocalNetConfig, NetworkPlan, Preset};
 use gcda_types::{ActionTypeLabel, HardToReachCase, SubtaskId, TaskId};
 use indicatif::MultiProgress;
 use serde::{Deserialize, Serialize};
@@ -597,30 +597,20 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
 }
 
 /// Trains every network `opts` asks for and writes the run directory; returns the summary (also
-/// written as `summary.json` and `summary.md`).
+/// written as `summary.json` and `summary.md`). In order: options checked ([`check_options`]),
+/// data decoded and split, normalizers fitted on the training split, the networks planned
+/// ([`NetworkPlan`] adapted to the data), the run directory opened, and each network fitted.
 pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     check_options(opts)?;
-    let spec = opts.subtask.spec();
-    let arm = spec.effective_arm.unwrap_or(gcda_types::ArmSide::Right);
     let multi = MultiProgress::new();
     if !opts.progress {
         multi.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let load_bar = multi.add(progress_bar(opts.progress));
-    load_bar.set_prefix("decode");
-    let load = |root: &Path, subtask: SubtaskId| -> Result<Arc<SubtaskData>> {
-        let n = gcda_data::Dataset::open(root)
-            .map(|d| d.num_episodes())
-            .unwrap_or(0);
-        load_bar.set_length(n as u64);
-        load_bar.set_position(0);
-        load_bar.set_message(format!("{}", root.display()));
-        let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
-        Ok(Arc::new(SubtaskData::load(root, subtask, workers, &|| {
-            load_bar.inc(1)
-        })?))
+    let decoder = Decoder {
+        bar: multi.add(progress_bar(opts.progress)),
     };
-    let data = load(&opts.data, opts.subtask)?;
+    decoder.bar.set_prefix("decode");
+    let data = decoder.load(&opts.data, opts.subtask)?;
     let split = EpisodeSplit::new(data.episodes.len(), 0.1, opts.seed);
     let norms = Arc::new(fit_normalizers(
         &data,
@@ -629,362 +619,49 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         opts.trajectory_statistics,
         opts.gripper_action,
     )?);
-    let adopt = opts.preset == Preset::Tiny;
-    let augment = opts.augment;
-
-    let cases: Vec<HardToReachCase> = {
-        let mut c: Vec<_> = data.episodes.iter().map(|e| e.case).collect();
-        c.sort_by_key(|c| c.index());
-        c.dedup();
-        c
+    let planner = Planner {
+        opts,
+        data: &data,
+        split: &split,
+        norms: &norms,
+        schedule: opts
+            .schedule
+            .unwrap_or_else(|| Schedule::for_preset(opts.preset, opts.subtask)),
+        plan: NetworkPlan::new(
+            opts.subtask,
+            opts.method,
+            opts.preset,
+            opts.local_uses_force_torque(),
+        ),
+        arm: opts
+            .subtask
+            .spec()
+            .effective_arm
+            .unwrap_or(gcda_types::ArmSide::Right),
     };
-    let per_case = spec.has_hard_to_reach_cases && cases.len() > 1;
-    let items = |episodes: &[usize], keep: &dyn Fn(usize) -> Option<usize>| -> Vec<Item> {
-        data.indices(episodes, |i| keep(i).is_some())
-            .into_iter()
-            .filter_map(|i| {
-                keep(i).map(|label| Item {
-                    source: 0,
-                    index: i,
-                    label,
-                })
-            })
-            .collect()
-    };
-    let both = |keep: &dyn Fn(usize) -> Option<usize>| (items(&split.train, keep), items(&split.val, keep));
-    let schedule = opts
-        .schedule
-        .unwrap_or_else(|| Schedule::for_preset(opts.preset, opts.subtask));
-    let with_lr = |mut o: gcda_policy::common::OptimConfig, kind: NetworkKind| {
-        o.learning_rate = schedule.lr(kind);
-        o
-    };
-
-    let mut planned: Vec<Planned> = vec![];
-    let mut nsc_next: Option<Arc<SubtaskData>> = None;
-    if opts.trains(NetworkKind::Gaze) {
-        let mut cfg = match opts.preset {
-            Preset::Paper => GazePredictorConfig::paper(),
-            Preset::Sim => GazePredictorConfig::sim(),
-            Preset::Tiny => GazePredictorConfig::tiny(),
-        };
-        cfg.image_wh = check_wh("gaze predictor global image", cfg.image_wh, data.global_wh, adopt)?;
-        cfg.raw_wh = check_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh, adopt)?;
-        cfg.optim = with_lr(cfg.optim, NetworkKind::Gaze);
-        cfg.keypoint_loss_weight = opts.gaze_keypoint_loss;
-        let half = data.global_wh[0].min(data.global_wh[1]) / 2;
-        if augment.gaze_shift_px as usize >= half {
-            return Err(config_error(
-                "augment.gaze_shift_px",
-                format!(
-                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
-                    augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
-                ),
-            ));
-        }
-        let (train, val) = both(&|_| Some(0));
-        let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
-        let mut job = GazeJob::new(cfg, &gazes, true);
-        if augment.gaze_shift_px > 0 {
-            let raw_per_global = [0, 1].map(|k| data.raw_wh[k] as f32 / data.global_wh[k] as f32);
-            job = job.whiten_on(&translated_gazes(
-                &gazes,
-                augment.gaze_shift_px,
-                raw_per_global,
-                opts.seed,
-            ));
-        }
-        planned.push(Planned {
-            name: "gaze".into(),
-            kind: NetworkKind::Gaze,
-            role: Role::Gaze,
-            plan: Plan::Gaze(job),
-            image: ImageSource::Global,
-            train,
-            val,
-            max_len: 1,
-        });
-    }
-    let classifier = |n: usize| -> ConvClassifierConfig {
-        match opts.preset {
-            Preset::Paper => ConvClassifierConfig::paper(n),
-            Preset::Sim => ConvClassifierConfig::sim(n),
-            Preset::Tiny => ConvClassifierConfig::tiny(n),
-        }
-    };
-    if spec.needs_atc && opts.trains(NetworkKind::Atc) {
-        let mut cfg = classifier(2);
-        cfg.fovea_wh = check_wh("ATC fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
-        cfg.optim = with_lr(cfg.optim, NetworkKind::Atc);
-        let (train, val) = both(&|i| match data.samples[i].label {
-            ActionTypeLabel::Global => Some(0),
-            ActionTypeLabel::Local => Some(1),
-            ActionTypeLabel::Unlabelled => None,
-        });
-        planned.push(Planned {
-            name: "atc".into(),
-            kind: NetworkKind::Atc,
-            role: Role::Atc,
-            plan: Plan::Classifier(ClassifierJob {
-                cfg,
-                latch_metrics: true,
-            }),
-            image: ImageSource::Fovea,
-            train,
-            val,
-            max_len: 1,
-        });
-    }
-    if spec.needs_nsc && opts.trains(NetworkKind::Nsc) {
-        let next_root = opts.next_data.as_ref().ok_or_else(|| {
-            config_error(
-                "next_data",
-                format!(
-                    "`{}` needs a next-step classifier, trained on this subtask's and the next subtask's foveae: pass --next-data DIR (or --only without nsc)",
-                    opts.subtask.name()
-                ),
-            )
-        })?;
-        let task = opts.task.spec();
-        let pos = task.subtasks.iter().position(|s| *s == opts.subtask).unwrap_or(0);
-        let next_id = task
-            .subtasks
-            .iter()
-            .skip(pos + 1)
-            .find(|s| s.spec().has_global())
-            .copied()
-            .ok_or_else(|| config_error("subtask", "no next subtask to classify against".into()))?;
-        let next = load(next_root, next_id)?;
-        let next_split = EpisodeSplit::new(next.episodes.len(), 0.1, opts.seed);
-        let mut cfg = classifier(2);
-        cfg.fovea_wh = check_wh("NSC fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
-        if next.fovea_wh != data.fovea_wh {
-            return Err(config_error(
-                "next_data",
-                format!(
-                    "fovea {:?} differs from the subtask's {:?}",
-                    next.fovea_wh, data.fovea_wh
-                ),
-            ));
-        }
-        cfg.optim = with_lr(cfg.optim, NetworkKind::Nsc);
-        let (mut train, mut val) = both(&|_| Some(0));
-        let theirs = |eps: &[usize]| -> Vec<Item> {
-            next.indices(eps, |_| true)
-                .into_iter()
-                .map(|i| Item {
-                    source: 1,
-                    index: i,
-                    label: 1,
-                })
-                .collect()
-        };
-        train.extend(theirs(&next_split.train));
-        val.extend(theirs(&next_split.val));
-        planned.push(Planned {
-            name: "nsc".into(),
-            kind: NetworkKind::Nsc,
-            role: Role::Nsc,
-            plan: Plan::Classifier(ClassifierJob {
-                cfg,
-                latch_metrics: false,
-            }),
-            image: ImageSource::Fovea,
-            train,
-            val,
-            max_len: 1,
-        });
-        nsc_next = Some(next);
-    }
-    if per_case && opts.trains(NetworkKind::Case) {
-        let mut cfg = classifier(3);
-        cfg.fovea_wh = check_wh("case classifier fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
-        cfg.optim = with_lr(cfg.optim, NetworkKind::Case);
-        let (train, val) = both(&|i| Some(data.episodes[data.samples[i].episode].case.index()));
-        planned.push(Planned {
-            name: "case".into(),
-            kind: NetworkKind::Case,
-            role: Role::Case,
-            plan: Plan::Classifier(ClassifierJob {
-                cfg,
-                latch_metrics: false,
-            }),
-            image: ImageSource::Fovea,
-            train,
-            val,
-            max_len: 1,
-        });
-    }
-    if opts.trains(NetworkKind::Global) {
-        let mut cfg = opts.method.global_config(opts.preset);
-        let image = match cfg.vision {
-            gcda_policy::common::VisionConfig::Global(_) => ImageSource::Global,
-            gcda_policy::common::VisionConfig::Foveated(_) => ImageSource::Fovea,
-        };
-        let wh = match image {
-            ImageSource::Global => data.global_wh,
-            ImageSource::Fovea => data.fovea_wh,
-        };
-        cfg.image_wh = check_wh("global-action network image", cfg.image_wh, wh, adopt)?;
-        cfg.optim = with_lr(cfg.optim, NetworkKind::Global);
-        let (train, val) = both(&|i| (data.remaining(i) > 0).then_some(0));
-        let max_len = cfg.max_len;
-        planned.push(Planned {
-            name: "global".into(),
-            kind: NetworkKind::Global,
-            role: Role::Global,
-            plan: Plan::Global(GlobalJob {
-                cfg,
-                image,
-                norms: Arc::clone(&norms),
-                arm,
-            }),
-            image,
-            train,
-            val,
-            max_len,
-        });
-    }
-    if spec.has_local() && opts.trains(NetworkKind::Local) {
-        let groups: Vec<(String, Option<HardToReachCase>)> = if per_case {
-            cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
-        } else {
-            vec![("local".into(), None)]
-        };
-        for (name, case) in groups {
-            let keep = |i: usize| {
-                let s = &data.samples[i];
-                (data.remaining(i) > 0
-                    && s.label == ActionTypeLabel::Local
-                    && case.is_none_or(|c| data.episodes[s.episode].case == c))
-                .then_some(0)
-            };
-            let (train, val) = both(&keep);
-            match opts
-                .method
-                .local_config(opts.preset, opts.local_uses_force_torque())
-            {
-                LocalNetConfig::Reactive(mut cfg) => {
-                    cfg.fovea_wh =
-                        check_wh("local-action network fovea", cfg.fovea_wh, data.fovea_wh, adopt)?;
-                    cfg.optim = with_lr(cfg.optim, NetworkKind::Local);
-                    planned.push(Planned {
-                        name: name.clone(),
-                        kind: NetworkKind::Local,
-                        role: Role::Local(case.unwrap_or(HardToReachCase::Normal)),
-                        plan: Plan::Local(LocalJob {
-                            cfg,
-                            norms: Arc::clone(&norms),
-                            arm,
-                        }),
-                        image: ImageSource::Fovea,
-                        train,
-                        val,
-                        max_len: 1,
-                    });
-                }
-                LocalNetConfig::Trajectory(mut cfg) => {
-                    cfg.image_wh =
-                        check_wh("local-action network fovea", cfg.image_wh, data.fovea_wh, adopt)?;
-                    cfg.optim = with_lr(cfg.optim, NetworkKind::Local);
-                    let max_len = cfg.max_len;
-                    planned.push(Planned {
-                        name: name.clone(),
-                        kind: NetworkKind::Local,
-                        role: Role::Local(case.unwrap_or(HardToReachCase::Normal)),
-                        plan: Plan::Global(GlobalJob {
-                            cfg,
-                            image: ImageSource::Fovea,
-                            norms: Arc::clone(&norms),
-                            arm,
-                        }),
-                        image: ImageSource::Fovea,
-                        train,
-                        val,
-                        max_len,
-                    });
-                }
-            }
-        }
-    }
-    if planned.is_empty() {
-        return Err(config_error(
-            "only",
-            format!(
-                "none of the requested networks belongs to `{}`",
-                opts.subtask.name()
-            ),
-        ));
-    }
-    planned.sort_by_key(|p| NetworkKind::ALL.iter().position(|k| *k == p.kind));
-    if augment.crop_shift_px > 0.0
-        && data.fovea_margin == 0
-        && planned.iter().any(|p| p.image == ImageSource::Fovea)
-    {
-        tracing::warn!(
-            data = %opts.data.display(),
-            crop_shift_px = augment.crop_shift_px,
-            "the crop-position shift has no effect: the dataset records no fovea margin around its crops \
-             (collect with `gcda sim collect --fovea-margin M`), so every crop stays at the recorded gaze"
-        );
-    }
-
+    let (planned, nsc_next) = planner.plan_all(&decoder)?;
     let config = TrainConfig {
         task: opts.task.name().into(),
         subtask: opts.subtask.name().into(),
         preset: opts.preset,
         method: opts.method,
         networks: planned.iter().map(|p| p.name.clone()).collect(),
-        schedule,
+        schedule: planner.schedule,
         val_fraction: 0.1,
-        augment,
+        augment: opts.augment,
         next_data: opts.next_data.clone(),
         goal_statistics: opts.goal_statistics,
         trajectory_statistics: opts.trajectory_statistics,
         gripper_action: opts.gripper_action,
     };
-    let config_json = serde_json::to_value(&config).map_err(|e| config_error("config", e.to_string()))?;
-    let manifest = RunManifest {
-        gcda_version: env!("CARGO_PKG_VERSION").into(),
-        git_commit: crate::rundir::GIT_COMMIT.into(),
-        dataset: opts.data.clone(),
-        dataset_fingerprint: dataset_fingerprint(&opts.data)?,
-        seed: opts.seed,
-        config: config_json,
-    };
-    let run = if opts.resume {
-        RunDir::resume(&opts.out, &manifest)?
-    } else {
-        RunDir::create(&opts.out, &manifest)?
-    };
-    load_bar.finish_with_message(format!(
+    let run = open_run(opts, &config, &planned, &norms)?;
+    decoder.bar.finish_with_message(format!(
         "{} episodes, {} frames ({} train / {} val episodes)",
         data.episodes.len(),
         data.samples.len(),
         split.train.len(),
         split.val.len()
     ));
-    write_json(&run.path(gcda_policy::bundle::NORMALIZERS_FILE), &*norms)?;
-    let policy = PolicyManifest {
-        task: opts.task.name().into(),
-        subtask: opts.subtask,
-        method: opts.method,
-        networks: planned
-            .iter()
-            .map(|p| NetworkEntry {
-                name: p.name.clone(),
-                role: p.role,
-                architecture: match p.plan {
-                    Plan::Gaze(_) => Architecture::Gaze,
-                    Plan::Global(_) => Architecture::Global,
-                    Plan::Local(_) => Architecture::Local,
-                    Plan::Classifier(_) => Architecture::Classifier,
-                },
-                image: p.image,
-            })
-            .collect(),
-    };
-    write_json(&run.path(POLICY_FILE), &policy)?;
     let mut metrics = match std::fs::read_to_string(run.path("metrics.csv")) {
         Ok(text) if opts.resume => MetricsLog::from_csv(&run.path("metrics.csv"), &text)?,
         _ => MetricsLog::default(),
@@ -1000,82 +677,19 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         {
             sources.push(Arc::clone(next));
         }
-        let optim = match &p.plan {
-            Plan::Gaze(j) => j.optim(),
-            Plan::Global(j) => j.optim(),
-            Plan::Local(j) => j.optim(),
-            Plan::Classifier(j) => j.optim(),
-        };
-        let loader = Arc::new(LoaderSpec {
-            sources,
-            norms: Arc::clone(&norms),
-            image: p.image,
-            batch_size: optim.batch_size,
-            augment: augment.for_network(p.kind == NetworkKind::Gaze),
-            max_len: p.max_len,
-            goal_relative_trajectory: match &p.plan {
-                Plan::Global(j) => j.goal_relative_trajectory(),
-                _ => false,
-            },
-        });
         let fit_cfg = FitConfig {
-            decay: schedule.decay,
-            epochs: schedule.epochs(p.kind),
+            decay: planner.schedule.decay,
+            epochs: planner.schedule.epochs(p.kind),
             seed: opts.seed,
             ahead: 4,
             stop_after: budget,
         };
         let bar = multi.add(progress_bar(opts.progress));
-        let end = match &p.plan {
-            Plan::Gaze(j) => fit(
-                j,
-                &p.name,
-                &loader,
-                &p.train,
-                &p.val,
-                &run,
-                &mut metrics,
-                &fit_cfg,
-                &bar,
-            )?,
-            Plan::Global(j) => fit(
-                j,
-                &p.name,
-                &loader,
-                &p.train,
-                &p.val,
-                &run,
-                &mut metrics,
-                &fit_cfg,
-                &bar,
-            )?,
-            Plan::Local(j) => fit(
-                j,
-                &p.name,
-                &loader,
-                &p.train,
-                &p.val,
-                &run,
-                &mut metrics,
-                &fit_cfg,
-                &bar,
-            )?,
-            Plan::Classifier(j) => fit(
-                j,
-                &p.name,
-                &loader,
-                &p.train,
-                &p.val,
-                &run,
-                &mut metrics,
-                &fit_cfg,
-                &bar,
-            )?,
-        };
-        let (state, stopped) = match end {
-            FitEnd::Finished(s) => (s, false),
-            FitEnd::Stopped(s) => (s, true),
-        };
+        let (state, stopped) =
+            match p.fit(sources, &norms, opts.augment, &run, &mut metrics, &fit_cfg, &bar)? {
+                FitEnd::Finished(s) => (s, false),
+                FitEnd::Stopped(s) => (s, true),
+            };
         plot_network(&metrics, &run, &p.name)?;
         if let Some(b) = budget.as_mut() {
             *b = b.saturating_sub(state.epochs_done);
@@ -1100,6 +714,465 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
     write_json(&run.path("summary.json"), &summary)?;
     write_atomic(&run.path("summary.md"), summary.to_markdown().as_bytes())?;
     Ok(summary)
+}
+
+/// Decodes datasets, showing its progress on one bar.
+struct Decoder {
+    bar: indicatif::ProgressBar,
+}
+
+impl Decoder {
+    fn load(&self, root: &Path, subtask: SubtaskId) -> Result<Arc<SubtaskData>> {
+        let n = gcda_data::Dataset::open(root)
+            .map(|d| d.num_episodes())
+            .unwrap_or(0);
+        self.bar.set_length(n as u64);
+        self.bar.set_position(0);
+        self.bar.set_message(format!("{}", root.display()));
+        let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Ok(Arc::new(SubtaskData::load(root, subtask, workers, &|| {
+            self.bar.inc(1)
+        })?))
+    }
+}
+
+/// Runs `$body` with `$job` bound to the job inside a [`Plan`], whichever kind it is (the jobs
+/// are of different types behind one [`Job`] trait that is not object safe).
+macro_rules! with_job {
+    ($plan:expr, $job:ident => $body:expr) => {
+        match $plan {
+            Plan::Gaze($job) => $body,
+            Plan::Global($job) => $body,
+            Plan::Local($job) => $body,
+            Plan::Classifier($job) => $body,
+        }
+    };
+}
+
+impl Planned {
+    /// Fits this network on `sources` (the subtask's data, and the next subtask's for the NSC).
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        &self,
+        sources: Vec<Arc<SubtaskData>>,
+        norms: &Arc<Normalizers>,
+        augment: AugmentConfig,
+        run: &RunDir,
+        metrics: &mut MetricsLog,
+        fit_cfg: &FitConfig,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<FitEnd> {
+        let loader = Arc::new(LoaderSpec {
+            sources,
+            norms: Arc::clone(norms),
+            image: self.image,
+            batch_size: with_job!(&self.plan, j => j.optim()).batch_size,
+            augment: augment.for_network(self.kind == NetworkKind::Gaze),
+            max_len: self.max_len,
+            goal_relative_trajectory: match &self.plan {
+                Plan::Global(j) => j.goal_relative_trajectory(),
+                _ => false,
+            },
+        });
+        with_job!(&self.plan, j => fit(
+            j, &self.name, &loader, &self.train, &self.val, run, metrics, fit_cfg, bar
+        ))
+    }
+}
+
+/// Opens (or, resuming, reopens) the run directory and writes what a policy loads besides the
+/// weights: the normalizers and the policy manifest.
+fn open_run(
+    opts: &TrainOptions,
+    config: &TrainConfig,
+    planned: &[Planned],
+    norms: &Normalizers,
+) -> Result<RunDir> {
+    let config_json = serde_json::to_value(config).map_err(|e| config_error("config", e.to_string()))?;
+    let manifest = RunManifest {
+        gcda_version: env!("CARGO_PKG_VERSION").into(),
+        git_commit: crate::rundir::GIT_COMMIT.into(),
+        dataset: opts.data.clone(),
+        dataset_fingerprint: dataset_fingerprint(&opts.data)?,
+        seed: opts.seed,
+        config: config_json,
+    };
+    let run = if opts.resume {
+        RunDir::resume(&opts.out, &manifest)?
+    } else {
+        RunDir::create(&opts.out, &manifest)?
+    };
+    write_json(&run.path(gcda_policy::bundle::NORMALIZERS_FILE), norms)?;
+    let policy = PolicyManifest {
+        task: opts.task.name().into(),
+        subtask: opts.subtask,
+        method: opts.method,
+        networks: planned
+            .iter()
+            .map(|p| NetworkEntry {
+                name: p.name.clone(),
+                role: p.role,
+                architecture: match p.plan {
+                    Plan::Gaze(_) => Architecture::Gaze,
+                    Plan::Global(_) => Architecture::Global,
+                    Plan::Local(_) => Architecture::Local,
+                    Plan::Classifier(_) => Architecture::Classifier,
+                },
+                image: p.image,
+            })
+            .collect(),
+    };
+    write_json(&run.path(POLICY_FILE), &policy)?;
+    Ok(run)
+}
+
+/// Turns the subtask's [`NetworkPlan`] into the networks to fit: each configuration adapted to the
+/// data (image sizes, learning rate) with its training and validation frames.
+struct Planner<'a> {
+    opts: &'a TrainOptions,
+    data: &'a Arc<SubtaskData>,
+    split: &'a EpisodeSplit,
+    norms: &'a Arc<Normalizers>,
+    schedule: Schedule,
+    plan: NetworkPlan,
+    /// The arm whose errors the action networks report.
+    arm: gcda_types::ArmSide,
+}
+
+impl Planner<'_> {
+    /// Every network `opts` asks for, in [`NetworkKind::ALL`] order, and the next subtask's data
+    /// when the NSC is among them.
+    fn plan_all(&self, decoder: &Decoder) -> Result<(Vec<Planned>, Option<Arc<SubtaskData>>)> {
+        let opts = self.opts;
+        let cases = self.cases();
+        let mut planned = vec![];
+        let mut nsc_next = None;
+        if opts.trains(NetworkKind::Gaze) {
+            planned.push(self.gaze()?);
+        }
+        if let Some(cfg) = self.plan.atc.clone()
+            && opts.trains(NetworkKind::Atc)
+        {
+            let labels = self.both(&|i| match self.data.samples[i].label {
+                ActionTypeLabel::Global => Some(0),
+                ActionTypeLabel::Local => Some(1),
+                ActionTypeLabel::Unlabelled => None,
+            });
+            planned.push(self.classifier(NetworkKind::Atc, Role::Atc, "ATC fovea", cfg, labels, true)?);
+        }
+        if let Some(cfg) = self.plan.nsc.clone()
+            && opts.trains(NetworkKind::Nsc)
+        {
+            let (p, next) = self.nsc(cfg, decoder)?;
+            planned.push(p);
+            nsc_next = Some(next);
+        }
+        if let Some(cfg) = self.plan.case.clone()
+            && cases.len() > 1
+            && opts.trains(NetworkKind::Case)
+        {
+            let data = self.data;
+            let labels = self.both(&|i| Some(data.episodes[data.samples[i].episode].case.index()));
+            planned.push(self.classifier(
+                NetworkKind::Case,
+                Role::Case,
+                "case classifier fovea",
+                cfg,
+                labels,
+                false,
+            )?);
+        }
+        if let Some(cfg) = self.plan.global.clone()
+            && opts.trains(NetworkKind::Global)
+        {
+            planned.push(self.global(cfg)?);
+        }
+        if let Some(cfg) = &self.plan.local
+            && opts.trains(NetworkKind::Local)
+        {
+            let groups: Vec<(String, Option<HardToReachCase>)> =
+                if self.plan.case.is_some() && cases.len() > 1 {
+                    cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
+                } else {
+                    vec![("local".into(), None)]
+                };
+            for (name, case) in groups {
+                planned.push(self.local(name, case, cfg.clone())?);
+            }
+        }
+        if planned.is_empty() {
+            return Err(config_error(
+                "only",
+                format!(
+                    "none of the requested networks belongs to `{}`",
+                    opts.subtask.name()
+                ),
+            ));
+        }
+        planned.sort_by_key(|p| NetworkKind::ALL.iter().position(|k| *k == p.kind));
+        if opts.augment.crop_shift_px > 0.0
+            && self.data.fovea_margin == 0
+            && planned.iter().any(|p| p.image == ImageSource::Fovea)
+        {
+            tracing::warn!(
+                data = %opts.data.display(),
+                crop_shift_px = opts.augment.crop_shift_px,
+                "the crop-position shift has no effect: the dataset records no fovea margin around its crops \
+                 (collect with `gcda sim collect --fovea-margin M`), so every crop stays at the recorded gaze"
+            );
+        }
+        Ok((planned, nsc_next))
+    }
+
+    /// The hard-to-reach cases present in the data, in case order.
+    fn cases(&self) -> Vec<HardToReachCase> {
+        let mut c: Vec<_> = self.data.episodes.iter().map(|e| e.case).collect();
+        c.sort_by_key(|c| c.index());
+        c.dedup();
+        c
+    }
+
+    /// The frames of `episodes` that `keep` labels, with their labels.
+    fn items(&self, episodes: &[usize], keep: &dyn Fn(usize) -> Option<usize>) -> Vec<Item> {
+        self.data
+            .indices(episodes, |i| keep(i).is_some())
+            .into_iter()
+            .filter_map(|i| {
+                keep(i).map(|label| Item {
+                    source: 0,
+                    index: i,
+                    label,
+                })
+            })
+            .collect()
+    }
+
+    /// The training and the validation frames that `keep` labels.
+    fn both(&self, keep: &dyn Fn(usize) -> Option<usize>) -> (Vec<Item>, Vec<Item>) {
+        (
+            self.items(&self.split.train, keep),
+            self.items(&self.split.val, keep),
+        )
+    }
+
+    /// An image size of the configuration checked against the data's (the `tiny` preset adopts the
+    /// data's).
+    fn image_wh(&self, what: &str, config: [usize; 2], data: [usize; 2]) -> Result<[usize; 2]> {
+        check_wh(what, config, data, self.opts.preset == Preset::Tiny)
+    }
+
+    fn optim(
+        &self,
+        mut optim: gcda_policy::common::OptimConfig,
+        kind: NetworkKind,
+    ) -> gcda_policy::common::OptimConfig {
+        optim.learning_rate = self.schedule.lr(kind);
+        optim
+    }
+
+    fn gaze(&self) -> Result<Planned> {
+        let (opts, data) = (self.opts, self.data);
+        let augment = opts.augment;
+        let mut cfg = self.plan.gaze.clone();
+        cfg.image_wh = self.image_wh("gaze predictor global image", cfg.image_wh, data.global_wh)?;
+        cfg.raw_wh = self.image_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh)?;
+        cfg.optim = self.optim(cfg.optim, NetworkKind::Gaze);
+        cfg.keypoint_loss_weight = opts.gaze_keypoint_loss;
+        let half = data.global_wh[0].min(data.global_wh[1]) / 2;
+        if augment.gaze_shift_px as usize >= half {
+            return Err(config_error(
+                "augment.gaze_shift_px",
+                format!(
+                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
+                    augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
+                ),
+            ));
+        }
+        let (train, val) = self.both(&|_| Some(0));
+        let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
+        let mut job = GazeJob::new(cfg, &gazes, true);
+        if augment.gaze_shift_px > 0 {
+            let raw_per_global = [0, 1].map(|k| data.raw_wh[k] as f32 / data.global_wh[k] as f32);
+            job = job.whiten_on(&translated_gazes(
+                &gazes,
+                augment.gaze_shift_px,
+                raw_per_global,
+                opts.seed,
+            ));
+        }
+        Ok(Planned {
+            name: "gaze".into(),
+            kind: NetworkKind::Gaze,
+            role: Role::Gaze,
+            plan: Plan::Gaze(job),
+            image: ImageSource::Global,
+            train,
+            val,
+            max_len: 1,
+        })
+    }
+
+    /// A foveated-image classifier (ATC, NSC or case classifier) on `items`.
+    fn classifier(
+        &self,
+        kind: NetworkKind,
+        role: Role,
+        what: &str,
+        mut cfg: ConvClassifierConfig,
+        (train, val): (Vec<Item>, Vec<Item>),
+        latch_metrics: bool,
+    ) -> Result<Planned> {
+        cfg.fovea_wh = self.image_wh(what, cfg.fovea_wh, self.data.fovea_wh)?;
+        cfg.optim = self.optim(cfg.optim, kind);
+        Ok(Planned {
+            name: kind.name().into(),
+            kind,
+            role,
+            plan: Plan::Classifier(ClassifierJob { cfg, latch_metrics }),
+            image: ImageSource::Fovea,
+            train,
+            val,
+            max_len: 1,
+        })
+    }
+
+    /// The next-step classifier: this subtask's frames (class 0) against the next learned
+    /// subtask's (class 1), from `opts.next_data`.
+    fn nsc(&self, cfg: ConvClassifierConfig, decoder: &Decoder) -> Result<(Planned, Arc<SubtaskData>)> {
+        let (opts, data) = (self.opts, self.data);
+        let next_root = opts.next_data.as_ref().ok_or_else(|| {
+            config_error(
+                "next_data",
+                format!(
+                    "`{}` needs a next-step classifier, trained on this subtask's and the next subtask's foveae: pass --next-data DIR (or --only without nsc)",
+                    opts.subtask.name()
+                ),
+            )
+        })?;
+        let task = opts.task.spec();
+        let pos = task.subtasks.iter().position(|s| *s == opts.subtask).unwrap_or(0);
+        let next_id = task
+            .subtasks
+            .iter()
+            .skip(pos + 1)
+            .find(|s| s.spec().has_global())
+            .copied()
+            .ok_or_else(|| config_error("subtask", "no next subtask to classify against".into()))?;
+        let next = decoder.load(next_root, next_id)?;
+        let next_split = EpisodeSplit::new(next.episodes.len(), 0.1, opts.seed);
+        if next.fovea_wh != data.fovea_wh {
+            return Err(config_error(
+                "next_data",
+                format!(
+                    "fovea {:?} differs from the subtask's {:?}",
+                    next.fovea_wh, data.fovea_wh
+                ),
+            ));
+        }
+        let (mut train, mut val) = self.both(&|_| Some(0));
+        let theirs = |eps: &[usize]| -> Vec<Item> {
+            next.indices(eps, |_| true)
+                .into_iter()
+                .map(|i| Item {
+                    source: 1,
+                    index: i,
+                    label: 1,
+                })
+                .collect()
+        };
+        train.extend(theirs(&next_split.train));
+        val.extend(theirs(&next_split.val));
+        let p = self.classifier(NetworkKind::Nsc, Role::Nsc, "NSC fovea", cfg, (train, val), false)?;
+        Ok((p, next))
+    }
+
+    /// The global-action network, on every frame before the last.
+    fn global(&self, mut cfg: gcda_policy::global::GlobalActionConfig) -> Result<Planned> {
+        let data = self.data;
+        let image = match cfg.vision {
+            gcda_policy::common::VisionConfig::Global(_) => ImageSource::Global,
+            gcda_policy::common::VisionConfig::Foveated(_) => ImageSource::Fovea,
+        };
+        let wh = match image {
+            ImageSource::Global => data.global_wh,
+            ImageSource::Fovea => data.fovea_wh,
+        };
+        cfg.image_wh = self.image_wh("global-action network image", cfg.image_wh, wh)?;
+        cfg.optim = self.optim(cfg.optim, NetworkKind::Global);
+        let (train, val) = self.both(&|i| (data.remaining(i) > 0).then_some(0));
+        let max_len = cfg.max_len;
+        Ok(Planned {
+            name: "global".into(),
+            kind: NetworkKind::Global,
+            role: Role::Global,
+            plan: Plan::Global(GlobalJob {
+                cfg,
+                image,
+                norms: Arc::clone(self.norms),
+                arm: self.arm,
+            }),
+            image,
+            train,
+            val,
+            max_len,
+        })
+    }
+
+    /// A local-action network named `name`, on the frames labelled local (of `case` only, when
+    /// one network is trained per hard-to-reach case).
+    fn local(&self, name: String, case: Option<HardToReachCase>, cfg: LocalNetConfig) -> Result<Planned> {
+        let data = self.data;
+        let keep = |i: usize| {
+            let s = &data.samples[i];
+            (data.remaining(i) > 0
+                && s.label == ActionTypeLabel::Local
+                && case.is_none_or(|c| data.episodes[s.episode].case == c))
+            .then_some(0)
+        };
+        let (train, val) = self.both(&keep);
+        let role = Role::Local(case.unwrap_or(HardToReachCase::Normal));
+        let what = "local-action network fovea";
+        Ok(match cfg {
+            LocalNetConfig::Reactive(mut cfg) => {
+                cfg.fovea_wh = self.image_wh(what, cfg.fovea_wh, data.fovea_wh)?;
+                cfg.optim = self.optim(cfg.optim, NetworkKind::Local);
+                Planned {
+                    name,
+                    kind: NetworkKind::Local,
+                    role,
+                    plan: Plan::Local(LocalJob {
+                        cfg,
+                        norms: Arc::clone(self.norms),
+                        arm: self.arm,
+                    }),
+                    image: ImageSource::Fovea,
+                    train,
+                    val,
+                    max_len: 1,
+                }
+            }
+            LocalNetConfig::Trajectory(mut cfg) => {
+                cfg.image_wh = self.image_wh(what, cfg.image_wh, data.fovea_wh)?;
+                cfg.optim = self.optim(cfg.optim, NetworkKind::Local);
+                let max_len = cfg.max_len;
+                Planned {
+                    name,
+                    kind: NetworkKind::Local,
+                    role,
+                    plan: Plan::Global(GlobalJob {
+                        cfg,
+                        image: ImageSource::Fovea,
+                        norms: Arc::clone(self.norms),
+                        arm: self.arm,
+                    }),
+                    image: ImageSource::Fovea,
+                    train,
+                    val,
+                    max_len,
+                }
+            }
+        })
+    }
 }
 
 /// Checkpoint name of a case's local network.
