@@ -258,6 +258,40 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&banana_train("reach-right")[..], &["--next-data", "no-such-dir"]].concat(),
             &["no-such-dir", "no such dataset directory"],
         ),
+        // Sizes that do not fit, and spreads that are not numbers.
+        (
+            [&collect[..], &["--episodes", "1", "--fovea-margin", "100000"]].concat(),
+            &["--fovea-margin 100000", "at most 108"],
+        ),
+        (
+            [&collect[..], &["--episodes", "1", "--aim-error-mm", "1e9"]].concat(),
+            &["--aim-error-mm", "at most 100"],
+        ),
+        (
+            [&train[..], &["--crop-shift-px", "nan"]].concat(),
+            &["--crop-shift-px", "at least 0"],
+        ),
+        (
+            [&train[..], &["--crop-shift-px", "inf"]].concat(),
+            &["--crop-shift-px", "at least 0"],
+        ),
+        // Outputs inside what the command reads.
+        (
+            [&run[..], &["--json", "run/policy.json"]].concat(),
+            &["--json run/policy.json", "inside --models run"],
+        ),
+        (
+            [&run[..], &["--trace", "run/models"]].concat(),
+            &["--trace run/models", "inside --models run"],
+        ),
+        (
+            vec!["eval", "ablation", "--runs", "runs", "--out", "runs/report"],
+            &["--out runs/report", "inside --runs runs"],
+        ),
+        (
+            vec!["eval", "ablation", "--runs", "runs", "--out", "runs"],
+            &["--out runs", "inside --runs runs"],
+        ),
     ];
     for (args, needles) in cases {
         refused(&gcda(&args, dir.path()), needles);

@@ -14,6 +14,15 @@ pub struct Normalizer {
     pub std: Vec<f32>,
 }
 
+/// The largest mean magnitude a statistics file may hold: every feature gcda normalises is in
+/// metres, radians, newtons or pixels, far below it.
+pub const MAX_ABS_MEAN: f32 = 1e6;
+/// The smallest standard deviation a statistics file may hold (training floors every std at 1e-4
+/// or more).
+pub const MIN_STD: f32 = 1e-5;
+/// The largest standard deviation a statistics file may hold.
+pub const MAX_STD: f32 = 1e6;
+
 impl Normalizer {
     /// From dataset statistics; standard deviations below `min_std` are raised to it (constant
     /// features such as an unused gripper would otherwise divide by zero).
@@ -36,9 +45,11 @@ impl Normalizer {
         })
     }
 
-    /// Checks statistics read from a file: `dim` means and `dim` standard deviations, every one
-    /// finite, every std above zero (a zero std divides by zero, a negative one flips the sign of
-    /// every value it normalises). The error names `what` (the field) and the first bad entry.
+    /// Checks statistics read from a file: `dim` means and `dim` standard deviations, every mean
+    /// finite and within ±[`MAX_ABS_MEAN`], every std in [[`MIN_STD`], [`MAX_STD`]] (a zero std
+    /// divides by zero, a negative one flips the sign of every value it normalises, a tiny one
+    /// turns any input into values that overflow the networks). The error names `what` (the
+    /// field) and the first bad entry.
     pub fn validate(&self, what: &str, dim: usize) -> Result<()> {
         let bad = |reason: String| NnError::Input {
             what: what.to_string(),
@@ -51,12 +62,19 @@ impl Normalizer {
                 self.std.len()
             )));
         }
-        if let Some(i) = self.mean.iter().position(|v| !v.is_finite()) {
-            return Err(bad(format!("mean[{i}] is {}", self.mean[i])));
-        }
-        if let Some(i) = self.std.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+        if let Some(i) = self
+            .mean
+            .iter()
+            .position(|v| !(v.is_finite() && v.abs() <= MAX_ABS_MEAN))
+        {
             return Err(bad(format!(
-                "std[{i}] is {}, expected a finite value above 0",
+                "mean[{i}] is {}, expected a finite value within ±{MAX_ABS_MEAN:e}",
+                self.mean[i]
+            )));
+        }
+        if let Some(i) = self.std.iter().position(|s| !(MIN_STD..=MAX_STD).contains(s)) {
+            return Err(bad(format!(
+                "std[{i}] is {}, expected a finite value in [{MIN_STD:e}, {MAX_STD:e}]",
                 self.std[i]
             )));
         }
@@ -194,6 +212,11 @@ mod tests {
             (n(vec![0.0; 3], vec![1.0, -1.0, 1.0]), "std[1] is -1"),
             (n(vec![0.0; 3], vec![1.0, 1.0, 0.0]), "std[2] is 0"),
             (n(vec![0.0; 3], vec![f32::NAN, 1.0, 1.0]), "std[0] is NaN"),
+            (n(vec![0.0; 3], vec![1.0, 1e-30, 1.0]), "std[1] is 0.000000"),
+            (
+                n(vec![0.0, 1e20, 0.0], vec![1.0; 3]),
+                "mean[1] is 100000000000000000000",
+            ),
             (n(vec![0.0, f32::INFINITY, 0.0], vec![1.0; 3]), "mean[1] is inf"),
         ];
         for (norm, want) in cases {

@@ -275,15 +275,20 @@ impl TrainedPolicy {
     pub fn load_for(run: &Path, preset: &VisionPreset, device: &Device) -> Result<Self, LoadError> {
         let p = Self::load(run, device)?;
         if let Some(detail) = p.preset_mismatch(preset) {
-            return Err(load_err(
-                run,
+            let trained = trained_preset(run);
+            // A manifest that names the asked-for preset while a checkpoint disagrees with it
+            // means a checkpoint does not belong to this run.
+            let message = if trained == preset.name {
                 format!(
-                    "trained at preset `{}` but asked to run at preset `{}`: {detail}; run it with the preset it was trained at or train at `{}`",
-                    trained_preset(run),
-                    preset.name,
-                    preset.name
-                ),
-            ));
+                    "its manifest.json says preset `{trained}`, but {detail}: a checkpoint of another preset is in this run directory"
+                )
+            } else {
+                format!(
+                    "trained at preset `{trained}` but asked to run at preset `{}`: {detail}; run it with the preset it was trained at or train at `{}`",
+                    preset.name, preset.name
+                )
+            };
+            return Err(load_err(run, message));
         }
         Ok(p)
     }

@@ -524,8 +524,21 @@ impl GlobalActionNet {
             }
             None => to_vec("GlobalActionNet length", length.clone())?
                 .iter()
-                .map(|v| (v * self.max_len as f32).round().clamp(1.0, self.max_len as f32) as usize)
-                .collect(),
+                .map(|v| {
+                    // A NaN length would become 0 steps (`as usize`), and a plan of 0 steps has no
+                    // goal position: refuse it here, before it reaches the robot.
+                    if v.is_finite() {
+                        Ok((v * self.max_len as f32).round().clamp(1.0, self.max_len as f32) as usize)
+                    } else {
+                        Err(PolicyError::Input {
+                            network: "GlobalActionNet",
+                            reason: format!(
+                                "the predicted remaining length is {v}: the inputs or the normalizers give non-finite values"
+                            ),
+                        })
+                    }
+                })
+                .collect::<Result<Vec<_>>>()?,
         };
         let max_n = lengths.iter().copied().max().unwrap_or(1);
         let seq_len = max_n + 1;

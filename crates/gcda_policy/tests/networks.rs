@@ -469,13 +469,25 @@ fn wrong_shapes_are_errors_not_panics() {
     assert!(
         global
             .forward(
-                img,
+                img.clone(),
                 Some(Tensor::zeros([1, 20], &device)),
                 Some(Tensor::zeros([1, 4], &device)),
                 Some(&[7])
             )
             .is_err()
     );
+    // A non-finite state (what corrupt normalizers make of any input) gives a NaN length: an
+    // error naming it, not a plan of zero steps (which panicked on `n - 1`).
+    let nan = global
+        .forward(
+            img,
+            Some(Tensor::full([1, 20], f32::NAN, &device)),
+            Some(Tensor::zeros([1, 4], &device)),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(nan.contains("remaining length is NaN"), "{nan}");
     let mut bad = GlobalActionConfig::tiny();
     bad.trajectory_transformer.d_model = 16;
     assert!(bad.init(&device).is_err());

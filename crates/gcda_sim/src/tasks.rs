@@ -614,8 +614,8 @@ fn setup_pick_coin(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     // The operator aims beside the object (`aim_error_m`) and some height above it.
     let e = cfg.aim_error_m;
     let aim = Vector::new(
-        xy[0] + rng.random_range(-e..e),
-        xy[1] + rng.random_range(-e..e),
+        xy[0] + symmetric(&mut rng, e),
+        xy[1] + symmetric(&mut rng, e),
         rng.random_range(0.035..0.07),
     );
     let preshape = rng.random_range(0.0..0.2);
@@ -793,6 +793,12 @@ impl Expert for GraspNeckExpert {
     }
 }
 
+/// A uniform draw from `(-e, e)`, or 0 for `e <= 0` (an operator who aims exactly; the draw of
+/// an empty range would panic).
+fn symmetric(rng: &mut ChaCha8Rng, e: f32) -> f32 {
+    if e > 0.0 { rng.random_range(-e..e) } else { 0.0 }
+}
+
 /// GraspNeck's expert from the world as it is (the banana in the left hand, which holds at
 /// `left`): approach to 5-8 cm above the neck's tip along its axis, then the closed-loop last
 /// inch and the grasp.
@@ -817,11 +823,7 @@ fn grasp_neck_expert(
     };
     let aim = tip
         + axis * expert.pre_height_m
-        + Vector::new(
-            rng.random_range(-aim_error_m..aim_error_m),
-            rng.random_range(-aim_error_m..aim_error_m),
-            0.0,
-        );
+        + Vector::new(symmetric(rng, aim_error_m), symmetric(rng, aim_error_m), 0.0);
     let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
     let preshape = rng.random_range(0.3..0.45);
     expert.approach = random_approach(rng, start, goal, 0.0, preshape);

@@ -246,4 +246,15 @@ fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
         rate >= 0.8,
         "GraspNeck expert success with a 30 mm aim error: {rate}"
     );
+    // An operator who aims exactly (0) is a setting, not a panic on an empty range.
+    let mut cfg = no_images();
+    cfg.task.aim_error_m = 0.0;
+    for subtask in [SubtaskId::PickCoin, SubtaskId::GraspNeck] {
+        let task = if subtask == SubtaskId::PickCoin {
+            TaskId::PickCoin
+        } else {
+            TaskId::Banana
+        };
+        gcda_sim::start_world(task, subtask, 5, &cfg).unwrap();
+    }
 }

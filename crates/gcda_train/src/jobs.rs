@@ -540,8 +540,16 @@ impl Job for LocalJob {
             }
             if let Some(g) = out.relative_goal {
                 let g = to_vec("relative goal", g).map_err(nn)?;
-                for e in arm_xyz_mm(&g, &b.relative_goal, &self.norms.relative_goal, 20, self.arm)? {
-                    m.add("goal_error_mm", e, 1.0);
+                let norm = &self.norms.relative_goal;
+                // The constant predictor answers the training mean: 0 in normalised units.
+                let constant = vec![0.0; g.len()];
+                let ours = arm_offsets_mm(&g, &b.relative_goal, norm, 20, self.arm)?;
+                let base = arm_offsets_mm(&constant, &b.relative_goal, norm, 20, self.arm)?;
+                for (o, c) in ours.iter().zip(&base) {
+                    m.add("goal_error_mm", length_mm(o), 1.0);
+                    m.add("goal_error_xy_mm", o[0].hypot(o[1]), 1.0);
+                    m.add("baseline_goal_error_mm", length_mm(c), 1.0);
+                    m.add("baseline_goal_error_xy_mm", c[0].hypot(c[1]), 1.0);
                 }
             }
         }

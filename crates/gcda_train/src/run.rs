@@ -549,6 +549,15 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ));
         }
     }
+    if !(opts.augment.crop_shift_px.is_finite() && opts.augment.crop_shift_px >= 0.0) {
+        return Err(config_error(
+            "augment.crop_shift_px",
+            format!(
+                "{} px: expected a finite standard deviation of at least 0",
+                opts.augment.crop_shift_px
+            ),
+        ));
+    }
     if !opts.augment.erase_gaze && !opts.trains(NetworkKind::Gaze) {
         return Err(config_error(
             "augment.erase_gaze",

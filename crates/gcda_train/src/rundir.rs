@@ -137,12 +137,8 @@ impl RunDir {
                 expected.dataset_fingerprint.clone(),
             ));
         }
-        if found.config != expected.config {
-            return Err(mismatch(
-                "config",
-                found.config.to_string(),
-                expected.config.to_string(),
-            ));
+        if let Some((field, a, b)) = first_difference("config".into(), &found.config, &expected.config) {
+            return Err(mismatch(&field, a, b));
         }
         if found.seed != expected.seed {
             return Err(mismatch(
@@ -162,6 +158,36 @@ impl RunDir {
     /// A path inside the run.
     pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
         self.root.join(rel)
+    }
+}
+
+/// The first place where two JSON values differ: its path (`config.augment.crop_shift_px`,
+/// `config.networks[2]`) and the two values there, so that a refused resume names the setting.
+fn first_difference(
+    path: String,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+) -> Option<(String, String, String)> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let null = Value::Null;
+                first_difference(
+                    format!("{path}.{k}"),
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                )
+            })
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (u, v))| first_difference(format!("{path}[{i}]"), u, v)),
+        _ if a == b => None,
+        _ => Some((path, a.to_string(), b.to_string())),
     }
 }
 

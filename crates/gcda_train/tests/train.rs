@@ -199,11 +199,12 @@ fn clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--resume"), "{e}");
+    // ...naming the setting that differs.
     let mut o = options(&out, &[NetworkKind::Gaze], 2);
     o.resume = true;
     let e = train(&o).unwrap_err();
     assert!(
-        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        matches!(e, TrainError::Invalid { ref field, .. } if field.starts_with("config.schedule.")),
         "{e}"
     );
     let mut o = options(&out, &[NetworkKind::Gaze], 1);
@@ -211,7 +212,7 @@ fn clear_errors() {
     o.goal_statistics = gcda_train::GoalStatistics::AllFrames;
     let e = train(&o).unwrap_err();
     assert!(
-        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config.goal_statistics"),
         "{e}"
     );
     let mut o = options(&out, &[NetworkKind::Gaze], 1);
@@ -222,7 +223,7 @@ fn clear_errors() {
     };
     let e = train(&o).unwrap_err();
     assert!(
-        matches!(e, TrainError::Invalid { ref field, .. } if field == "config"),
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config.trajectory_statistics"),
         "{e}"
     );
     // An absolute gripper target for a gaze predictor alone means nothing: refused before the

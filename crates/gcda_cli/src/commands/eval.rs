@@ -115,6 +115,10 @@ fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
+    super::check_output_outside("--out", &args.out, "--runs", std::slice::from_ref(&args.runs))?;
+    if let Some(data) = &args.data {
+        super::check_output_outside("--out", &args.out, "--data", std::slice::from_ref(data))?;
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let scene = CollectConfig::new(preset);
     let heading = format!(

@@ -14,6 +14,7 @@ pub mod tolerance;
 pub mod train;
 
 use crate::cli::Command;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Value parser of a count that means nothing at 0 (`--episodes`, `--epochs`, `--trials`,
@@ -41,8 +42,8 @@ pub fn parse_positive_f32(s: &str) -> Result<f32, String> {
     parse_positive(s).map(|v| v as f32)
 }
 
-/// Value parser of a weight that may be 0 but not negative (`--gaze-keypoint-loss`): a finite
-/// number, at least 0.
+/// Value parser of a weight or spread that may be 0 but not negative (`--gaze-keypoint-loss`,
+/// `--crop-shift-px`): a finite number, at least 0.
 pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
@@ -58,6 +59,48 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
         Ok(v) => Err(format!("{v} is not a probability in [0, 1]")),
         Err(e) => Err(format!("not a number: {e}")),
     }
+}
+
+/// `path` made absolute with its symbolic links resolved as far as it exists (the rest, not yet
+/// created, appended as given).
+fn resolved(path: &Path) -> PathBuf {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut existing = abs.as_path();
+    let mut rest = vec![];
+    while !existing.exists() {
+        match (existing.parent(), existing.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                existing = parent;
+            }
+            _ => return abs,
+        }
+    }
+    let mut out = existing.canonicalize().unwrap_or_else(|_| existing.to_path_buf());
+    out.extend(rest.iter().rev());
+    out
+}
+
+/// Refuses an output path (`option`'s value `out`) that is, or lies inside, one of the directories
+/// the command reads (`inputs`, named by `input_option`): writing there would change or destroy
+/// what it reads (`gcda run --models RUN --json RUN/policy.json`).
+pub fn check_output_outside(
+    option: &str,
+    out: &Path,
+    input_option: &str,
+    inputs: &[PathBuf],
+) -> anyhow::Result<()> {
+    let out_abs = resolved(out);
+    for input in inputs {
+        if out_abs.starts_with(resolved(input)) {
+            anyhow::bail!(
+                "{option} {}: inside {input_option} {}, which this command reads; write the output elsewhere",
+                out.display(),
+                input.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Runs one parsed subcommand.

@@ -250,6 +250,16 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         super::rrd::check_available(path)?;
     }
     // Where the results go is checked before the trials run, not after.
+    for (option, out) in [
+        ("--json", &args.json),
+        ("--trace", &args.trace),
+        ("--record", &args.record),
+        ("--rrd", &args.rrd),
+    ] {
+        if let Some(out) = out {
+            super::check_output_outside(option, out, "--models", &args.models)?;
+        }
+    }
     if let Some(dir) = args
         .json
         .as_deref()

@@ -9,6 +9,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// The largest `--aim-error-mm`.
+const MAX_AIM_ERROR_MM: f32 = 100.0;
+
 /// Arguments of `gcda sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -182,7 +185,7 @@ pub enum SimCommand {
         /// the neck, per horizontal axis, millimetres (uniform), before its reactive phase
         /// corrects it, so the demonstrations show a hand arriving beside its target, as a
         /// learned global action leaves it (on its own this did not make PickCoin's local network
-        /// correct sideways: docs/benchmarks.md). [default: 6]
+        /// correct sideways: docs/benchmarks.md). [default: 6; at most 100]
         #[arg(long, value_parser = super::parse_positive_f32)]
         aim_error_mm: Option<f32>,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move
@@ -288,7 +291,28 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
                     "--aim-error-mm: only the operators of pick-coin and grasp-neck aim beside their target, not `{subtask}`'s"
                 );
             }
-            let mut cfg = CollectConfig::new(preset.preset());
+            let vision = preset.preset();
+            // The crop with its margin is cut from the raw image and never padded.
+            let max_margin = ((vision.raw.width - vision.fovea.width) / 2)
+                .min((vision.raw.height - vision.fovea.height) / 2);
+            if *fovea_margin > max_margin {
+                bail!(
+                    "--fovea-margin {fovea_margin}: the {}x{} crop with its margin must fit the {}x{} raw image of preset `{}` (at most {max_margin})",
+                    vision.fovea.width,
+                    vision.fovea.height,
+                    vision.raw.width,
+                    vision.raw.height,
+                    vision.name
+                );
+            }
+            if let Some(mm) = aim_error_mm
+                && *mm > MAX_AIM_ERROR_MM
+            {
+                bail!(
+                    "--aim-error-mm {mm}: at most {MAX_AIM_ERROR_MM} (the operator's reactive phase corrects 8 mm a tick for at most 20 ticks, and the target must stay in the fovea)"
+                );
+            }
+            let mut cfg = CollectConfig::new(vision);
             cfg.fovea_margin = *fovea_margin;
             scene.apply(&mut cfg);
             cfg.task.case = case.case();

@@ -92,7 +92,7 @@ pub struct TrainArgs {
     /// pixels, within the dataset's margin (`gcda sim collect --fovea-margin`; without one no
     /// crop moves). The gaze input moves with the crop, as the predicted gaze's error moves both
     /// at run time. 0 disables it.
-    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px)]
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().crop_shift_px, value_parser = super::parse_non_negative_f32)]
     pub crop_shift_px: f32,
     /// Probability of erasing one random rectangle (2-33 % of the image) per eye in every
     /// training image (random erasing); the gaze predictor's images only with `--erase-gaze
@@ -135,6 +135,9 @@ pub struct TrainArgs {
 
 /// Verifies the checksums of the dataset of option `flag` at `path` (see `--skip-validation`).
 fn verify(flag: &str, path: &Path) -> anyhow::Result<()> {
+    // The metadata is checked whenever a dataset opens, with or without --skip-validation, so a
+    // failure there gets no advice to skip.
+    gcda_data::Dataset::open(path).with_context(|| format!("{flag} {}", path.display()))?;
     let verified = gcda_data::verify_checksums(path).with_context(|| {
         format!(
             "{flag} {} does not validate (see `gcda dataset validate`); pass --skip-validation to train on it anyway",
