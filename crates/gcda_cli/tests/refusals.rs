@@ -275,6 +275,37 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--crop-shift-px", "inf"]].concat(),
             &["--crop-shift-px", "at least 0"],
         ),
+        // Lists that name one thing twice.
+        (
+            vec![
+                "eval",
+                "ablation",
+                "--runs",
+                "runs",
+                "--out",
+                "out",
+                "--subtasks",
+                "grasp-neck,grasp-neck",
+            ],
+            &["--subtasks", "grasp-neck is named twice"],
+        ),
+        (
+            vec![
+                "eval",
+                "ablation",
+                "--runs",
+                "runs",
+                "--out",
+                "out",
+                "--methods",
+                "gc-da,gc-da",
+            ],
+            &["--methods", "gc-da is named twice"],
+        ),
+        (
+            [&train[..], &["--only", "gaze,gaze"]].concat(),
+            &["only", "`gaze` is named twice"],
+        ),
         // Outputs inside what the command reads.
         (
             [&run[..], &["--json", "run/policy.json"]].concat(),

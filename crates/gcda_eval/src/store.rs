@@ -82,7 +82,12 @@ impl TrialStore {
         let mut torn = false;
         for (k, line) in lines.iter().enumerate().skip(1) {
             match serde_json::from_str::<Trial>(line) {
-                Ok(t) => trials.push(t),
+                Ok(t) => {
+                    if let Err(m) = check_trial(&t, &header.settings) {
+                        return Err(store_error(path, format!("line {}: {m}", k + 1)));
+                    }
+                    trials.push(t)
+                }
                 // The last line of an interrupted append: the trial is run again.
                 Err(_) if k + 1 == lines.len() && !complete => torn = true,
                 Err(e) => {
@@ -161,6 +166,33 @@ fn check_settings(path: &Path, stored: &Settings, asked: &Settings) -> Result<()
                     show(a),
                     show(s)
                 ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// What a trial on disk must satisfy to count: every score a score (finite, in [0, 1]) and no
+/// subtask longer than the stored `max_steps` setting allows.
+fn check_trial(t: &Trial, settings: &Settings) -> std::result::Result<(), String> {
+    let max_steps = settings.get("max_steps").and_then(|v| v.parse::<usize>().ok());
+    for s in &t.subtasks {
+        if !(0.0..=1.0).contains(&s.score) {
+            return Err(format!(
+                "trial of seed {}: {} scores {}, expected a score in [0, 1]",
+                t.seed,
+                s.subtask.name(),
+                s.score
+            ));
+        }
+        if let Some(m) = max_steps
+            && s.ticks > m
+        {
+            return Err(format!(
+                "trial of seed {}: {} ran {} ticks, more than the setting max_steps {m}",
+                t.seed,
+                s.subtask.name(),
+                s.ticks
             ));
         }
     }
@@ -254,6 +286,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("line 2 is not a trial"), "{e}");
+        // A line that parses but cannot be a result.
+        std::fs::write(&path, text.replace("\"score\":1.0", "\"score\":5.0")).unwrap();
+        let e = TrialStore::open(&path, &settings("5000"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("scores 5"), "{e}");
         std::fs::write(&path, "not json\n").unwrap();
         let e = TrialStore::open(&path, &settings("5000"))
             .unwrap_err()

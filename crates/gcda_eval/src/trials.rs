@@ -406,6 +406,13 @@ fn write_trace(
 /// between them without a model is an error: the subtasks run one after another in one world.
 pub fn consecutive_subtasks(task: TaskId, have: &[SubtaskId]) -> Result<Vec<SubtaskId>> {
     let all = task.spec().subtasks;
+    if let Some(other) = have.iter().find(|s| !all.contains(s)) {
+        return Err(EvalError::Subtasks(format!(
+            "a run trains `{}`, which is not a subtask of task `{}`: pass the runs of this task only",
+            other.name(),
+            task.name()
+        )));
+    }
     let at: Vec<usize> = (0..all.len()).filter(|&i| have.contains(&all[i])).collect();
     let (Some(&a), Some(&b)) = (at.first(), at.last()) else {
         return Ok(Vec::new());
@@ -477,10 +484,12 @@ mod tests {
             consecutive_subtasks(TaskId::PickCoin, &[PickCoin]).unwrap(),
             vec![PickCoin]
         );
+        let e = consecutive_subtasks(TaskId::PickCoin, &[PickCoin, GraspNeck])
+            .unwrap_err()
+            .to_string();
         assert!(
-            consecutive_subtasks(TaskId::PickCoin, &[GraspNeck])
-                .unwrap()
-                .is_empty()
+            e.contains("`grasp-neck`, which is not a subtask of task `pick-coin`"),
+            "{e}"
         );
         let whole: Vec<SubtaskId> = TaskId::Banana
             .spec()

@@ -81,8 +81,28 @@ fn load_net(
     // Config errors name the config file; `validate` runs before `init` allocates anything.
     let config = gcda_nn::checkpoint::config_path(&weights);
     let invalid = |e: crate::PolicyError| load_err(&config, e.to_string());
+    // The image policy.json feeds a network must be the one its architecture reads (at the `sim`
+    // preset both are 128x72, so no size check would catch a swap).
+    let reads = |wanted: ImageInput| -> Result<(), LoadError> {
+        if image == wanted {
+            return Ok(());
+        }
+        let show = |i: ImageInput| match i {
+            ImageInput::Fovea => "fovea",
+            ImageInput::Global => "global",
+        };
+        Err(load_err(
+            &run.join(crate::bundle::POLICY_FILE),
+            format!(
+                "network `{name}`: field `image` is `{}`, but this network reads the {} image",
+                show(image),
+                show(wanted)
+            ),
+        ))
+    };
     Ok(match arch {
         Architecture::Gaze => {
+            reads(ImageInput::Global)?;
             let cfg: GazePredictorConfig = load_config(&weights).map_err(wrap)?;
             cfg.validate().map_err(invalid)?;
             Net::Gaze(Box::new(
@@ -92,12 +112,17 @@ fn load_net(
         Architecture::Global => {
             let cfg: GlobalActionConfig = load_config(&weights).map_err(wrap)?;
             cfg.validate().map_err(invalid)?;
+            reads(match cfg.vision {
+                crate::common::VisionConfig::Global(_) => ImageInput::Global,
+                crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
+            })?;
             Net::Global(
                 Box::new(load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?),
                 image,
             )
         }
         Architecture::Local => {
+            reads(ImageInput::Fovea)?;
             let cfg: LocalActionConfig = load_config(&weights).map_err(wrap)?;
             cfg.validate().map_err(invalid)?;
             Net::Local(Box::new(
@@ -105,6 +130,7 @@ fn load_net(
             ))
         }
         Architecture::Classifier => {
+            reads(ImageInput::Fovea)?;
             let cfg: ConvClassifierConfig = load_config(&weights).map_err(wrap)?;
             cfg.validate().map_err(invalid)?;
             Net::Classifier(Box::new(
@@ -774,6 +800,30 @@ mod tests {
                 && err.contains("1280x720"),
             "{err}"
         );
+    }
+
+    /// policy.json feeding a network the other image (both 128x72 at `sim`) is refused, naming
+    /// the network and the field.
+    #[test]
+    fn a_network_fed_the_other_image_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        for (index, name) in [(1, "global"), (3, "atc"), (0, "gaze")] {
+            let run = tmp.path().join(name);
+            write_run(&run);
+            edit_json(&run.join(POLICY_FILE), |v| {
+                let flipped = if v["networks"][index]["image"] == "fovea" {
+                    "global"
+                } else {
+                    "fovea"
+                };
+                v["networks"][index]["image"] = flipped.into();
+            });
+            let e = load_error(&run);
+            assert!(
+                e.contains("policy.json") && e.contains(&format!("network `{name}`: field `image`")),
+                "{e}"
+            );
+        }
     }
 
     /// `normalizers.json` entries that do not fit the state/action widths, or whose std is

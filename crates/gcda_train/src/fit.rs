@@ -179,6 +179,16 @@ pub fn fit<J: Job>(
                     ),
                 });
             }
+            if s.epochs_done > s.epochs || s.best_epoch == 0 || s.best_epoch > s.epochs_done {
+                return Err(TrainError::Invalid {
+                    path: state_path,
+                    field: "epochs_done/best_epoch".into(),
+                    message: format!(
+                        "{} epochs done of {} with the best at epoch {}: expected at most {} done and the best among them",
+                        s.epochs_done, s.epochs, s.best_epoch, s.epochs
+                    ),
+                });
+            }
             let model = gcda_nn::checkpoint::with_path_param_ids(job.load(&last, &device)?, seed);
             let bytes = std::fs::read(&optim_path).map_err(io(&optim_path))?;
             let opt = optim

@@ -517,6 +517,11 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ),
         ));
     }
+    if let Some(only) = &opts.only
+        && let Some((_, twice)) = only.iter().enumerate().find(|(i, k)| only[..*i].contains(k))
+    {
+        return Err(config_error("only", format!("`{}` is named twice", twice.name())));
+    }
     if let Some(bad) = opts
         .only
         .iter()

@@ -242,6 +242,19 @@ fn clear_errors() {
         ),
         "{e}"
     );
+    // A state file that claims more epochs than the run asks for is refused on resume.
+    let state = out.join("models/gaze/state.json");
+    let text = std::fs::read_to_string(&state).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["epochs_done"] = 99.into();
+    std::fs::write(&state, v.to_string()).unwrap();
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.resume = true;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(
+        e.contains("epochs_done") && e.contains("99 epochs done of 1"),
+        "{e}"
+    );
     // A missing dataset names the path.
     let mut o = options(&tmp.path().join("other"), &[NetworkKind::Gaze], 1);
     o.data = tmp.path().join("nope");
