@@ -275,6 +275,17 @@ fn options_that_cannot_mean_anything_are_refused() {
             [&train[..], &["--crop-shift-px", "inf"]].concat(),
             &["--crop-shift-px", "at least 0"],
         ),
+        (
+            vec![
+                "bench",
+                "tolerance",
+                "--subtask",
+                "grasp-banana",
+                "--offsets-mm",
+                "1e9",
+            ],
+            &["--offsets-mm 1000000000", "at most 500 mm"],
+        ),
         // Lists that name one thing twice.
         (
             vec![

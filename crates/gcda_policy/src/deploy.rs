@@ -223,6 +223,7 @@ impl TrainedPolicy {
         let norms_path = run.join(NORMALIZERS_FILE);
         let norms: Normalizers = read_json(&norms_path)?;
         norms.validate().map_err(|m| load_err(&norms_path, m))?;
+        normalizers_match_training(run, &norms).map_err(|m| load_err(&norms_path, m))?;
         let mut p = Self {
             manifest: manifest.clone(),
             norms,
@@ -515,6 +516,58 @@ impl TrainedPolicy {
 
 /// The network preset `gcda train` recorded in the run's `manifest.json` (`config.preset`), or
 /// `unknown` where the run has none.
+/// The normalizers' choices must be those the run's training configuration (`manifest.json`'s
+/// `config`) records: another gripper form, goal or trajectory statistics would decode every
+/// output differently. Settings the manifest does not record (older runs, runs assembled by
+/// hand) are not compared.
+fn normalizers_match_training(run: &Path, norms: &Normalizers) -> Result<(), String> {
+    let Some(config) = std::fs::read(run.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .map(|v| v["config"].clone())
+    else {
+        return Ok(());
+    };
+    let gripper = serde_json::to_value(norms.gripper_action).map_err(|e| e.to_string())?;
+    let checks = [
+        (
+            "gripper_action",
+            "gripper_action",
+            gripper.as_str().unwrap_or("").to_string(),
+        ),
+        (
+            "goal_statistics",
+            "goal",
+            if norms.goal.is_some() {
+                "goal-frames"
+            } else {
+                "all-frames"
+            }
+            .to_string(),
+        ),
+        (
+            "trajectory_statistics",
+            "trajectory",
+            if norms.trajectory.is_some() {
+                "goal-relative"
+            } else {
+                "absolute"
+            }
+            .to_string(),
+        ),
+    ];
+    for (key, field, have) in checks {
+        if let Some(want) = config[key].as_str()
+            && want != have
+        {
+            return Err(format!(
+                "field `{field}` means `{have}`, but manifest.json's `config.{key}` is `{want}`: these normalizers are not this run's"
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn trained_preset(run: &Path) -> String {
     std::fs::read(run.join("manifest.json"))
         .ok()
@@ -800,6 +853,35 @@ mod tests {
                 && err.contains("1280x720"),
             "{err}"
         );
+    }
+
+    /// normalizers.json whose gripper form or statistics differ from what manifest.json records
+    /// is refused, naming the field and the setting.
+    #[test]
+    fn normalizers_of_another_training_configuration_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path().join("run");
+        write_run(&run);
+        std::fs::write(
+            run.join("manifest.json"),
+            br#"{"config": {"preset": "sim", "gripper_action": "delta", "goal_statistics": "all-frames", "trajectory_statistics": "absolute"}}"#,
+        )
+        .unwrap();
+        TrainedPolicy::load_for(&run, &VisionPreset::SIM, &gcda_nn::cpu_device()).unwrap();
+        edit_json(&run.join(NORMALIZERS_FILE), |v| {
+            v["gripper_action"] = "absolute".into()
+        });
+        let e = load_error(&run);
+        assert!(
+            e.contains("normalizers.json") && e.contains("`config.gripper_action` is `delta`"),
+            "{e}"
+        );
+        edit_json(&run.join(NORMALIZERS_FILE), |v| {
+            v.as_object_mut().unwrap().remove("gripper_action");
+            v["goal"] = v["state"].clone();
+        });
+        let e = load_error(&run);
+        assert!(e.contains("field `goal` means `goal-frames`"), "{e}");
     }
 
     /// policy.json feeding a network the other image (both 128x72 at `sim`) is refused, naming

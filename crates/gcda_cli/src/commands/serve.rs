@@ -5,7 +5,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use gcda_policy::deploy::TrainedProvider;
 use gcda_runtime::{PolicyError, PolicyProvider};
-use gcda_server::{DEFAULT_MAX_STREAMS, ServerConfig, serve};
+use gcda_server::{DEFAULT_MAX_STREAMS, ServerConfig, serve_with_listener};
 use gcda_types::TaskId;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -110,19 +110,28 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             .map(|p| Box::new(p) as Box<dyn PolicyProvider + Send>)
             .map_err(|e| PolicyError::new("provider", e.to_string()))
     };
-    eprintln!(
-        "serving {} ({}) on {}{}, at most {} streams",
-        args.task.name(),
-        subtasks.iter().map(|s| s.name()).collect::<Vec<_>>().join(" -> "),
-        args.listen,
-        if args.token.is_some() {
-            " (token required)"
-        } else {
-            ""
-        },
-        args.max_streams
-    );
+    // Refused before binding (a non-loopback address without a token); then bound here, so that
+    // the address printed is the one bound (`--listen 127.0.0.1:0` picks a free port).
+    config.check(args.listen)?;
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    rt.block_on(serve(args.listen, config, factory, std::future::pending()))?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .with_context(|| format!("--listen {}: binding", args.listen))?;
+        let bound = listener.local_addr().context("reading the bound address")?;
+        eprintln!(
+            "serving {} ({}) on {bound}{}, at most {} streams",
+            args.task.name(),
+            subtasks.iter().map(|s| s.name()).collect::<Vec<_>>().join(" -> "),
+            if args.token.is_some() {
+                " (token required)"
+            } else {
+                ""
+            },
+            args.max_streams
+        );
+        serve_with_listener(listener, config, factory, std::future::pending()).await?;
+        anyhow::Ok(())
+    })?;
     Ok(ExitCode::SUCCESS)
 }

@@ -112,6 +112,13 @@ pub fn run(args: &ToleranceArgs) -> anyhow::Result<ExitCode> {
         perturbations.iter().all(|(_, d)| d.is_finite()),
         "offsets must be finite numbers"
     );
+    // Beyond these a pose is off the table or turned past itself: not a tolerance question.
+    if let Some(d) = args.offsets_mm.iter().find(|d| d.abs() > 500.0) {
+        anyhow::bail!("--offsets-mm {d}: at most 500 mm either way");
+    }
+    if let Some(d) = args.yaw_deg.iter().find(|d| d.abs() > 180.0) {
+        anyhow::bail!("--yaw-deg {d}: at most 180 degrees either way");
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let bar = ProgressBar::new((subtasks.len() * args.scenes) as u64);
     bar.set_style(
@@ -257,6 +264,11 @@ fn tolerance(t: &SubtaskTolerance, axis: &str) -> [Option<f32>; 2] {
 }
 
 fn tolerance_text(t: &SubtaskTolerance, axis: &str) -> String {
+    // Without a successful unperturbed replay there is no success to keep: every offset would
+    // pass `>= 90 % of 0`.
+    if t.cells.first().is_none_or(|c| c.successes == 0) {
+        return "n/a (no replay succeeds)".into();
+    }
     let [lo, hi] = tolerance(t, axis);
     let show = |v: Option<f32>, sign: &str| v.map_or(format!("{sign}0"), |v| format!("{v:+}"));
     format!("{} .. {}", show(lo, "-"), show(hi, "+"))
@@ -341,4 +353,38 @@ fn write_reports(args: &ToleranceArgs, results: &[SubtaskTolerance]) -> anyhow::
         &serde_json::to_vec_pretty(results).context("serializing the tolerance table")?,
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(axis: &'static str, offset: f32, successes: usize) -> Cell {
+        Cell {
+            axis,
+            offset,
+            successes,
+            scenes: 4,
+        }
+    }
+
+    #[test]
+    fn the_tolerance_keeps_ninety_percent_of_the_replay_and_needs_a_replay_that_succeeds() {
+        let t = |base: usize| SubtaskTolerance {
+            subtask: SubtaskId::GraspNeck,
+            demonstrations: 4,
+            expert_successes: 4,
+            cells: vec![
+                cell("none", 0.0, base),
+                cell("x", -4.0, 4),
+                cell("x", -8.0, 2),
+                cell("x", 4.0, 4),
+                cell("x", 8.0, 4),
+            ],
+        };
+        assert_eq!(tolerance_text(&t(4), "x"), "-4 .. +8");
+        assert_eq!(tolerance_text(&t(4), "y"), "-0 .. +0");
+        // 0 >= 90 % of 0: every offset would count as tolerated.
+        assert_eq!(tolerance_text(&t(0), "x"), "n/a (no replay succeeds)");
+    }
 }
