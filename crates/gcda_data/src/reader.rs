@@ -799,8 +799,28 @@ impl Dataset {
         let meta = self.episode_meta(e)?;
         let mut r = self.reader();
         let info = &self.episodes()[e];
+        // Every frame carries its episode's subtask (what `gcda dataset validate` checks too): a
+        // frame of another subtask would be trained as this one's.
+        let want = self.subtasks().iter().position(|s| s == meta.subtask.name());
         let frames = (info.from_index..info.to_index)
-            .map(|i| r.record(i).and_then(|rec| rec.to_frame(self.root())))
+            .map(|i| {
+                r.record(i).and_then(|rec| {
+                    if let (Some(want), Some(idx)) = (want, rec.i64(col::SUBTASK_INDEX))
+                        && idx != want as i64
+                    {
+                        return Err(DataError::Value {
+                            path: self.root().into(),
+                            field: col::SUBTASK_INDEX.into(),
+                            index: i,
+                            detail: format!(
+                                "{idx}, but episode {e} is subtask `{}` (subtask_index {want})",
+                                meta.subtask.name()
+                            ),
+                        });
+                    }
+                    rec.to_frame(self.root())
+                })
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(Episode { meta, frames })
     }

@@ -248,6 +248,28 @@ fn wrong_shapes_and_dtypes_are_named() {
 }
 
 #[test]
+fn a_frame_of_another_subtask_inside_an_episode_is_named() {
+    let (_t, root) = copy(true);
+    let p = root.join(data0());
+    rewrite_parquet(&p, |b| {
+        let a = b
+            .column_by_name(col::SUBTASK_INDEX)
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::Int64Array>()
+            .unwrap()
+            .clone();
+        let mut v: Vec<i64> = a.values().to_vec();
+        v[1] = if v[1] == 0 { 1 } else { 0 };
+        replace_column(b, col::SUBTASK_INDEX, Arc::new(arrow_array::Int64Array::from(v)))
+    });
+    let ds = Dataset::open(&root).unwrap();
+    let e = ds.read_episode(0).unwrap_err();
+    assert!(matches!(e, DataError::Value { index: 1, .. }), "{e:?}");
+    assert!(e.to_string().contains(col::SUBTASK_INDEX), "{e}");
+}
+
+#[test]
 fn nan_values_are_named_with_file_field_and_index() {
     let (_t, root) = copy(true);
     let p = root.join(data0());
