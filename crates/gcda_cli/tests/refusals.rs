@@ -437,6 +437,31 @@ fn appends_and_training_inputs_are_checked() {
     std::fs::write(dir.path().join("notes/todo.txt"), "mine").unwrap();
     refused(&train("notes"), &["notes", "not empty"]);
     refused(&train("data/meta/run"), &["--out", "inside the dataset"]);
+    // A training that diverges says what to do next (a resume would repeat its settings).
+    let diverging = [
+        "train",
+        "--data",
+        "data",
+        "--task",
+        "pick-coin",
+        "--subtask",
+        "pick-coin",
+        "--preset",
+        "tiny",
+        "--only",
+        "gaze",
+        "--epochs",
+        "1",
+        "--gaze-keypoint-loss",
+        "1e38",
+        "--out",
+        "diverged",
+    ];
+    refused(
+        &gcda(&diverging, dir.path()),
+        &["diverged at epoch 1", "train again into another --out"],
+    );
+    std::fs::remove_dir_all(dir.path().join("diverged")).unwrap();
 
     // One flipped byte in a data file: `validate` and `train` both see it.
     let chunk = dir.path().join("data/data/chunk-000");

@@ -200,7 +200,18 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     }
     let started = std::time::Instant::now();
     let summary =
-        gcda_train::train(&opts).with_context(|| format!("training into {}", args.out.display()))?;
+        gcda_train::train(&opts).map_err(|e| {
+            // A resume repeats the settings that diverged: say what to do instead.
+            let hint = if matches!(e, gcda_train::TrainError::Diverged { .. }) {
+                format!(
+                    "; the networks finished before it are kept in {}: train again into another --out with other settings (a lower --lr-scale), or delete it",
+                    args.out.display()
+                )
+            } else {
+                String::new()
+            };
+            anyhow::Error::new(e).context(format!("training into {}{hint}", args.out.display()))
+        })?;
     println!("{}", summary.to_markdown());
     println!(
         "run directory: {} ({:.0} s){}",
