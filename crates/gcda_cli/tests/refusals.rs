@@ -414,51 +414,32 @@ fn appends_and_training_inputs_are_checked() {
     let ds = gcda_data::Dataset::open(dir.path().join("data")).unwrap();
     assert_eq!(ds.num_episodes(), 1, "nothing was appended");
 
-    let train = |out: &str| {
-        gcda(
-            &[
-                "train",
-                "--data",
-                "data",
-                "--task",
-                "pick-coin",
-                "--subtask",
-                "pick-coin",
-                "--preset",
-                "tiny",
-                "--out",
-                out,
-            ],
-            dir.path(),
-        )
+    let train_with = |out: &str, extra: &[&str]| {
+        let base = [
+            "train",
+            "--data",
+            "data",
+            "--task",
+            "pick-coin",
+            "--subtask",
+            "pick-coin",
+            "--preset",
+            "tiny",
+            "--out",
+            out,
+        ];
+        gcda(&[&base[..], extra].concat(), dir.path())
     };
+    let train = |out: &str| train_with(out, &[]);
     refused(&train("data"), &["dataset directory"]);
     std::fs::create_dir(dir.path().join("notes")).unwrap();
     std::fs::write(dir.path().join("notes/todo.txt"), "mine").unwrap();
     refused(&train("notes"), &["notes", "not empty"]);
     refused(&train("data/meta/run"), &["--out", "inside the dataset"]);
     // A training that diverges says what to do next (a resume would repeat its settings).
-    let diverging = [
-        "train",
-        "--data",
-        "data",
-        "--task",
-        "pick-coin",
-        "--subtask",
-        "pick-coin",
-        "--preset",
-        "tiny",
-        "--only",
-        "gaze",
-        "--epochs",
-        "1",
-        "--gaze-keypoint-loss",
-        "1e38",
-        "--out",
-        "diverged",
-    ];
+    let diverging = ["--only", "gaze", "--epochs", "1", "--gaze-keypoint-loss", "1e38"];
     refused(
-        &gcda(&diverging, dir.path()),
+        &train_with("diverged", &diverging),
         &["diverged at epoch 1", "train again into another --out"],
     );
     std::fs::remove_dir_all(dir.path().join("diverged")).unwrap();
