@@ -274,6 +274,21 @@ impl GazePredictorConfig {
         self.mdn().validate()?;
         if let Some(w) = &self.whitening {
             w.validate()?;
+            // The mean of recorded gazes lies in the raw image they were recorded on.
+            let [rw, rh] = self.raw_wh.map(|v| v as f32);
+            if let Some(k) = (0..GAZE_DIM).find(|&k| {
+                let limit = if k % 2 == 0 { rw } else { rh };
+                !(0.0..=limit).contains(&w.mean_px[k])
+            }) {
+                return Err(PolicyError::Config {
+                    network: NET,
+                    field: format!("whitening.mean_px[{k}]"),
+                    reason: format!(
+                        "{} px lies outside the {rw}x{rh} raw image (a mean of recorded gazes lies inside it)",
+                        w.mean_px[k]
+                    ),
+                });
+            }
         }
         let w = self.keypoint_loss_weight;
         if !(w.is_finite() && w >= 0.0) {
@@ -518,6 +533,8 @@ mod tests {
         let w = GazeWhitening::fit(&gazes).unwrap();
         w.validate().unwrap();
         let mut cfg = GazePredictorConfig::tiny();
+        // The gazes are pixels of a 512x288 raw image (training adopts the data's size at `tiny`).
+        cfg.raw_wh = [512, 288];
         cfg.whitening = Some(w.clone());
         let device = gcda_nn::cpu_device();
         let net = cfg.init(&device).unwrap();
@@ -574,6 +591,13 @@ mod tests {
         bad = w;
         bad.cholesky_px[5] = 0.1;
         assert!(bad.validate().is_err());
+        // A mean gaze outside the raw image is no training set's mean.
+        let mut cfg = GazePredictorConfig::tiny();
+        let mut far = GazeWhitening::fit(&[[5.0; GAZE_DIM]; 4]).unwrap();
+        far.mean_px[2] = 1e9;
+        cfg.whitening = Some(far);
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("whitening.mean_px[2]") && e.contains("outside"), "{e}");
         // An old config without the field still loads (range normalisation).
         let mut json = serde_json::to_value(GazePredictorConfig::tiny()).unwrap();
         json.as_object_mut().unwrap().remove("whitening");
