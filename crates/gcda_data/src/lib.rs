@@ -35,6 +35,8 @@ pub use reader::{Dataset, EpisodeGcda, EpisodeInfo, FrameReader};
 pub use record::{Record, Value};
 pub use sampler::{Order, Sampler, SamplerConfig, visiting_order};
 pub use stats::{FeatureStats, Stats};
-pub use validate::{CompatReport, ValidationReport, gcda_compat, validate, verify_checksums};
+pub use validate::{
+    CompatReport, ValidationReport, gcda_compat, validate, verify_checksums, verify_dataset_checksums,
+};
 pub use view::{ViewOptions, contact_sheet};
 pub use writer::{DatasetConfig, DatasetWriter, FailPoint, WriteSummary, WriterOptions};

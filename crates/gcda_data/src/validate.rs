@@ -17,7 +17,11 @@ const TIMESTAMP_TOLERANCE_S: f64 = 1e-4;
 /// first step of [`validate`], without decoding a frame. Returns whether there was anything to
 /// check (`false`: a dataset not written by gcda records no checksums).
 pub fn verify_checksums(root: impl AsRef<Path>) -> Result<bool> {
-    let ds = Dataset::open(root.as_ref())?;
+    verify_dataset_checksums(&Dataset::open(root.as_ref())?)
+}
+
+/// [`verify_checksums`] of a dataset already open.
+pub fn verify_dataset_checksums(ds: &Dataset) -> Result<bool> {
     match ds.gcda_meta() {
         Some(g) if !g.checksums.is_empty() => {
             crate::reader::verify_checksums(ds.root(), g, true)?;
@@ -75,10 +79,9 @@ impl std::fmt::Display for ValidationReport {
 pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
     let ds = Dataset::open(root.as_ref())?;
     let mut warnings = Vec::new();
-    match ds.gcda_meta() {
-        Some(g) if !g.checksums.is_empty() => crate::reader::verify_checksums(ds.root(), g, true)?,
-        _ => warnings
-            .push("no checksums (not written by gcda): byte corruption of values cannot be detected".into()),
+    if !verify_dataset_checksums(&ds)? {
+        warnings
+            .push("no checksums (not written by gcda): byte corruption of values cannot be detected".into());
     }
     let fps = ds.info().fps as f64;
     let images_per_frame = ds

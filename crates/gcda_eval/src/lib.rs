@@ -30,6 +30,6 @@ pub use error::{EvalError, Result};
 pub use stats::{gaze_error_line, score_table, wilson_interval};
 pub use store::TrialStore;
 pub use trials::{
-    NoObserver, Seen, SubtaskScore, Trial, TrialLog, TrialObserver, TrialOptions, closed_loop_trials,
-    consecutive_subtasks,
+    NoObserver, Seen, SubtaskScore, Trial, TrialLog, TrialObserver, TrialOptions, check_subtasks_of,
+    closed_loop_trials, consecutive_subtasks,
 };

@@ -405,14 +405,8 @@ fn write_trace(
 /// one to the last, the hand-crafted ones between them included (Push*). A learned subtask
 /// between them without a model is an error: the subtasks run one after another in one world.
 pub fn consecutive_subtasks(task: TaskId, have: &[SubtaskId]) -> Result<Vec<SubtaskId>> {
+    check_subtasks_of(task, have)?;
     let all = task.spec().subtasks;
-    if let Some(other) = have.iter().find(|s| !all.contains(s)) {
-        return Err(EvalError::Subtasks(format!(
-            "a run trains `{}`, which is not a subtask of task `{}`: pass the runs of this task only",
-            other.name(),
-            task.name()
-        )));
-    }
     let at: Vec<usize> = (0..all.len()).filter(|&i| have.contains(&all[i])).collect();
     let (Some(&a), Some(&b)) = (at.first(), at.last()) else {
         return Ok(Vec::new());
@@ -435,6 +429,19 @@ pub fn consecutive_subtasks(task: TaskId, have: &[SubtaskId]) -> Result<Vec<Subt
         )));
     }
     Ok(run)
+}
+
+/// Refuses runs of subtasks that `task` does not have (a GraspNeck run given to PickCoin), which
+/// would otherwise be dropped without a word.
+pub fn check_subtasks_of(task: TaskId, have: &[SubtaskId]) -> Result<()> {
+    match have.iter().find(|s| !task.spec().subtasks.contains(s)) {
+        Some(other) => Err(EvalError::Subtasks(format!(
+            "a run trains `{}`, which is not a subtask of task `{}`: pass the runs of this task only",
+            other.name(),
+            task.name()
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// The plotted facts of each tick: the effective arm's hand, gripper, target, predicted goal and

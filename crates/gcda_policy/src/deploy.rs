@@ -112,10 +112,7 @@ fn load_net(
         Architecture::Global => {
             let cfg: GlobalActionConfig = load_config(&weights).map_err(wrap)?;
             cfg.validate().map_err(invalid)?;
-            reads(match cfg.vision {
-                crate::common::VisionConfig::Global(_) => ImageInput::Global,
-                crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
-            })?;
+            reads(cfg.image_input())?;
             Net::Global(
                 Box::new(load_weights(cfg.init(device).map_err(invalid)?, &weights).map_err(wrap)?),
                 image,
@@ -400,13 +397,7 @@ impl TrainedPolicy {
         }
         let global = plan
             .global
-            .map(|cfg| {
-                let image = match cfg.vision {
-                    crate::common::VisionConfig::Global(_) => ImageInput::Global,
-                    crate::common::VisionConfig::Foveated(_) => ImageInput::Fovea,
-                };
-                cfg.init(device).map(|g| (g, image))
-            })
+            .map(|cfg| cfg.init(device).map(|g| (g, cfg.image_input())))
             .transpose()?;
         Ok(Self {
             manifest: PolicyManifest {
@@ -514,18 +505,21 @@ impl TrainedPolicy {
     }
 }
 
-/// The network preset `gcda train` recorded in the run's `manifest.json` (`config.preset`), or
-/// `unknown` where the run has none.
+/// The training configuration `gcda train` recorded in the run's `manifest.json` (`config`), or
+/// `None` where the run has none (a run assembled by hand).
+fn training_config(run: &Path) -> Option<serde_json::Value> {
+    std::fs::read(run.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .map(|v| v["config"].clone())
+}
+
 /// The normalizers' choices must be those the run's training configuration (`manifest.json`'s
 /// `config`) records: another gripper form, goal or trajectory statistics would decode every
 /// output differently. Settings the manifest does not record (older runs, runs assembled by
 /// hand) are not compared.
 fn normalizers_match_training(run: &Path, norms: &Normalizers) -> Result<(), String> {
-    let Some(config) = std::fs::read(run.join("manifest.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .map(|v| v["config"].clone())
-    else {
+    let Some(config) = training_config(run) else {
         return Ok(());
     };
     let gripper = serde_json::to_value(norms.gripper_action).map_err(|e| e.to_string())?;
@@ -568,11 +562,11 @@ fn normalizers_match_training(run: &Path, norms: &Normalizers) -> Result<(), Str
     Ok(())
 }
 
+/// The network preset `gcda train` recorded in the run's `manifest.json` (`config.preset`), or
+/// `unknown` where the run has none.
 fn trained_preset(run: &Path) -> String {
-    std::fs::read(run.join("manifest.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .and_then(|v| v["config"]["preset"].as_str().map(str::to_string))
+    training_config(run)
+        .and_then(|c| c["preset"].as_str().map(str::to_string))
         .unwrap_or_else(|| "unknown".into())
 }
 

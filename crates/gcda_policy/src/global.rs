@@ -91,6 +91,15 @@ pub struct GlobalActionConfig {
 }
 
 impl GlobalActionConfig {
+    /// The image this network reads: the global image for Dual-resolution's global vision, else
+    /// the fovea.
+    pub fn image_input(&self) -> crate::bundle::ImageInput {
+        match self.vision {
+            VisionConfig::Global(_) => crate::bundle::ImageInput::Global,
+            VisionConfig::Foveated(_) => crate::bundle::ImageInput::Fovea,
+        }
+    }
+
     /// Paper preset: 320x180 fovea; `e_t` and the Trajectory Transformer d_model 128, 4 heads,
     /// 2 layers; State and Goal Transformers d_model 32, 2 heads, 2 layers; `max_len` 100 steps
     /// (20 s at 5 Hz, longer than any global segment of Table I). Widths are paper-silent.

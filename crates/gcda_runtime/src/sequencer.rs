@@ -150,14 +150,25 @@ impl TaskController {
         if !matches!(self.phase, Phase::Learned(_)) {
             return None;
         }
+        Some(self.finish(subtask, Status::Done { reason }))
+    }
+
+    /// Records how the subtask running now ended and moves on: to the next subtask, or, after an
+    /// abort, to the end of the task.
+    fn finish(&mut self, subtask: SubtaskId, status: Status) -> SubtaskResult {
+        let aborted = matches!(status, Status::Aborted { .. });
         let result = SubtaskResult {
             subtask,
-            status: Status::Done { reason },
+            status,
             ticks: self.ticks_in_subtask,
         };
         self.results.push(result.clone());
-        self.enter(self.index + 1);
-        Some(result)
+        if aborted {
+            self.phase = Phase::Finished;
+        } else {
+            self.enter(self.index + 1);
+        }
+        result
     }
 
     /// Whether every subtask has run or the task was stopped.
@@ -237,21 +248,7 @@ impl TaskController {
             }
             Phase::Finished => (Command::Hold, None, Status::Running),
         };
-        let mut ended = None;
-        if status.is_final() {
-            let result = SubtaskResult {
-                subtask,
-                status: status.clone(),
-                ticks: self.ticks_in_subtask,
-            };
-            self.results.push(result.clone());
-            ended = Some(result);
-            if matches!(status, Status::Aborted { .. }) {
-                self.phase = Phase::Finished;
-            } else {
-                self.enter(self.index + 1);
-            }
-        }
+        let ended = status.is_final().then(|| self.finish(subtask, status));
         let task_finished = self.is_finished();
         TaskDecision {
             subtask: Some(subtask),

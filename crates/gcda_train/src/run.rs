@@ -859,6 +859,8 @@ impl Planner<'_> {
     fn plan_all(&self, decoder: &Decoder) -> Result<(Vec<Planned>, Option<Arc<SubtaskData>>)> {
         let opts = self.opts;
         let cases = self.cases();
+        // One case classifier and one local network per case, where the data has several.
+        let per_case = self.plan.case.is_some() && cases.len() > 1;
         let mut planned = vec![];
         let mut nsc_next = None;
         if opts.trains(NetworkKind::Gaze) {
@@ -882,7 +884,7 @@ impl Planner<'_> {
             nsc_next = Some(next);
         }
         if let Some(cfg) = self.plan.case.clone()
-            && cases.len() > 1
+            && per_case
             && opts.trains(NetworkKind::Case)
         {
             let data = self.data;
@@ -904,12 +906,11 @@ impl Planner<'_> {
         if let Some(cfg) = &self.plan.local
             && opts.trains(NetworkKind::Local)
         {
-            let groups: Vec<(String, Option<HardToReachCase>)> =
-                if self.plan.case.is_some() && cases.len() > 1 {
-                    cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
-                } else {
-                    vec![("local".into(), None)]
-                };
+            let groups: Vec<(String, Option<HardToReachCase>)> = if per_case {
+                cases.iter().map(|c| (local_name(*c), Some(*c))).collect()
+            } else {
+                vec![("local".into(), None)]
+            };
             for (name, case) in groups {
                 planned.push(self.local(name, case, cfg.clone())?);
             }
@@ -1103,10 +1104,7 @@ impl Planner<'_> {
     /// The global-action network, on every frame before the last.
     fn global(&self, mut cfg: gcda_policy::global::GlobalActionConfig) -> Result<Planned> {
         let data = self.data;
-        let image = match cfg.vision {
-            gcda_policy::common::VisionConfig::Global(_) => ImageSource::Global,
-            gcda_policy::common::VisionConfig::Foveated(_) => ImageSource::Fovea,
-        };
+        let image = cfg.image_input();
         let wh = match image {
             ImageSource::Global => data.global_wh,
             ImageSource::Fovea => data.fovea_wh,

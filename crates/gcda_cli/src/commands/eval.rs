@@ -107,15 +107,11 @@ fn task_of(s: SubtaskId) -> TaskId {
 fn ablation(args: &AblationArgs) -> anyhow::Result<ExitCode> {
     let preset = args.preset.preset();
     let methods: Vec<String> = args.methods.iter().map(|m| m.name().to_string()).collect();
-    for (i, s) in args.subtasks.iter().enumerate() {
-        if args.subtasks[..i].contains(s) {
-            bail!("--subtasks: {} is named twice", s.name());
-        }
+    if let Some(s) = super::first_repeated(&args.subtasks) {
+        bail!("--subtasks: {} is named twice", s.name());
     }
-    for (i, m) in args.methods.iter().enumerate() {
-        if args.methods[..i].contains(m) {
-            bail!("--methods: {} is named twice", m.name());
-        }
+    if let Some(m) = super::first_repeated(&args.methods) {
+        bail!("--methods: {} is named twice", m.name());
     }
     for &s in &args.subtasks {
         if s.spec().is_hand_crafted() {

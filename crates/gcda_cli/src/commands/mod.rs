@@ -61,6 +61,15 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
     }
 }
 
+/// The first entry of a list option that an earlier entry repeats (`--subtasks a,a`).
+pub fn first_repeated<T: PartialEq>(items: &[T]) -> Option<&T> {
+    items
+        .iter()
+        .enumerate()
+        .find(|(i, x)| items[..*i].contains(x))
+        .map(|(_, x)| x)
+}
+
 /// `path` made absolute with its symbolic links resolved as far as it exists (the rest, not yet
 /// created, appended as given).
 fn resolved(path: &Path) -> PathBuf {

@@ -84,13 +84,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let provider =
         TrainedProvider::load_for(&args.models, &vision, &device).context("loading the trained models")?;
     let have = provider.subtasks();
-    if let Some(other) = have.iter().find(|s| !args.task.spec().subtasks.contains(s)) {
-        bail!(
-            "a run trains `{}`, which is not a subtask of task `{}`: pass the runs of this task only",
-            other.name(),
-            args.task.name()
-        );
-    }
+    gcda_eval::check_subtasks_of(args.task, &have)?;
     let subtasks: Vec<_> = args
         .task
         .spec()

@@ -137,8 +137,8 @@ pub struct TrainArgs {
 fn verify(flag: &str, path: &Path) -> anyhow::Result<()> {
     // The metadata is checked whenever a dataset opens, with or without --skip-validation, so a
     // failure there gets no advice to skip.
-    gcda_data::Dataset::open(path).with_context(|| format!("{flag} {}", path.display()))?;
-    let verified = gcda_data::verify_checksums(path).with_context(|| {
+    let ds = gcda_data::Dataset::open(path).with_context(|| format!("{flag} {}", path.display()))?;
+    let verified = gcda_data::verify_dataset_checksums(&ds).with_context(|| {
         format!(
             "{flag} {} does not validate (see `gcda dataset validate`); pass --skip-validation to train on it anyway",
             path.display()
