@@ -194,7 +194,7 @@ pub fn run_episode(
     let mut setup = tasks::setup(task, subtask, seed, &cfg.task)?;
     let preset = cfg.task.world.preset;
     let spec = subtask.spec();
-    let mut eye = EyeTracker::new(cfg.eye, seed ^ 0xe7e_7ac4);
+    let mut eye = EyeTracker::new(cfg.eye, crate::seeds::Salt::EyeTracker.of(seed));
     let mut frames: Vec<Frame> = Vec::new();
     let mut flags = Vec::new();
     let mut refused_ticks = 0;
@@ -225,7 +225,7 @@ pub fn run_episode(
         flags.push(match spec.boundary {
             BoundaryCriterion::EndEffectorInFovea => point_in_fovea(world, effective_point, &gaze, &preset),
             BoundaryCriterion::GripperClosed => world.state().get(setup.effective_arm).gripper >= 0.9,
-            BoundaryCriterion::NeckOpened => tasks::neck_tasks::neck_opened(world),
+            BoundaryCriterion::NeckOpened => tasks::peel_neck::neck_opened(world),
             BoundaryCriterion::None => false,
         });
         frames.push(Frame {
@@ -247,7 +247,7 @@ pub fn run_episode(
             });
         }
         // A refused tick is recorded as it happened: the robot held, the action is ~0.
-        if tasks::step_or_hold(world, &cmd.targets)? {
+        if tasks::teleop::step_or_hold(world, &cmd.targets)? {
             refused_ticks += 1;
         }
     }

@@ -8,7 +8,8 @@
 //! - [`world`]: the bench (table, arms driven along IK joint paths, force-capped grippers,
 //!   actuation noise and drift, right-wrist F/T) stepped one 5 Hz tick at a time.
 //! - [`camera`], [`render`]: the stereo pinhole rig and the ray-cast Lambert renderer (global
-//!   image, foveated window, pictures with gaze boxes, PNG export).
+//!   image, foveated window, pictures with gaze boxes); [`picture`]: drawing on finished
+//!   images (eyes side by side, tiling, PNG export).
 //! - [`objects`]: coin / memory card, banana with a breakable neck, bowl, distractors, table cloths.
 //! - [`peel`]: the banana's peel strips (chains of segments on breakable joints) and tearing.
 //! - [`gaze`]: the synthetic eye tracker.
@@ -16,6 +17,9 @@
 //!   the appendix scoring.
 //! - [`collect`]: episodes as [`gcda_data::Episode`] handed to a caller's sink.
 //! - [`robot`]: [`robot::SimRobot`], the simulator behind the [`gcda_types::Robot`] trait.
+//!
+//! The salts that turn an episode's seed into its separate random streams are named in one
+//! crate-internal table (`seeds::Salt`).
 
 pub mod camera;
 pub mod collect;
@@ -23,8 +27,10 @@ pub mod error;
 pub mod gaze;
 pub mod objects;
 pub mod peel;
+pub mod picture;
 pub mod render;
 pub mod robot;
+mod seeds;
 pub mod tasks;
 pub mod ur5;
 pub mod world;

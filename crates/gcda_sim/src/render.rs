@@ -15,9 +15,12 @@
 //! the colliders whose BVH boxes project into its 16-pixel tile of the image, a shadow ray those
 //! whose boxes' shadows (projections along the light) contain its start (`EyeScene`,
 //! `ShadowGrid`; a unit test compares every pixel with the BVH-traversal renderer).
+//!
+//! Drawing on finished images (outlines, crosses, eyes side by side, tiling, PNG export) lives in
+//! [`crate::picture`]; its helpers are re-exported here.
 
 use crate::camera::{PinholeCamera, StereoRig};
-use crate::error::SimError;
+pub use crate::picture::{draw_cross, draw_rect, grid, side_by_side, write_png};
 use gcda_types::{Bimanual, Gaze, Resolution, RgbImage, StereoImage, VisionPreset, linear_taps};
 use rapier3d::prelude::{Collider, PhysicsWorld, Ray, RayIntersection, Vector};
 use rayon::prelude::*;
@@ -760,26 +763,6 @@ pub fn render_fovea_with_margin(
     })
 }
 
-/// Draws a one-pixel rectangle outline (pixel coordinates of the image).
-pub fn draw_rect(img: &mut RgbImage, x0: i64, y0: i64, w: i64, h: i64, rgb: [u8; 3]) {
-    for x in x0..x0 + w {
-        img.put_pixel(x, y0, rgb);
-        img.put_pixel(x, y0 + h - 1, rgb);
-    }
-    for y in y0..y0 + h {
-        img.put_pixel(x0, y, rgb);
-        img.put_pixel(x0 + w - 1, y, rgb);
-    }
-}
-
-/// Draws a cross of half-size `r` pixels.
-pub fn draw_cross(img: &mut RgbImage, x: i64, y: i64, r: i64, rgb: [u8; 3]) {
-    for d in -r..=r {
-        img.put_pixel(x + d, y, rgb);
-        img.put_pixel(x, y + d, rgb);
-    }
-}
-
 /// A picture for people: the raw stereo image with the gaze (green cross) and the fovea window
 /// (yellow box) drawn on each eye.
 pub fn render_picture(
@@ -807,58 +790,6 @@ pub fn render_picture(
         draw_cross(img, c[0].round() as i64, c[1].round() as i64, r, [0, 255, 0]);
     }
     raw
-}
-
-/// Places the two eyes side by side in one image (left eye on the left).
-pub fn side_by_side(stereo: &StereoImage) -> RgbImage {
-    let (l, r) = (&stereo.left, &stereo.right);
-    let w = l.width + r.width;
-    let h = l.height.max(r.height);
-    let mut out = RgbImage::black(w, h);
-    for (img, x_off) in [(l, 0u32), (r, l.width)] {
-        for y in 0..img.height {
-            let src = (y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize;
-            let dst = ((y * w + x_off) * 3) as usize;
-            out.data[dst..dst + (img.width * 3) as usize].copy_from_slice(&img.data[src]);
-        }
-    }
-    out
-}
-
-/// Tiles `images` row by row, `cols` per row, each in a cell of the largest width and height
-/// (black where an image is smaller).
-pub fn grid(images: &[RgbImage], cols: usize) -> RgbImage {
-    let cols = cols.max(1);
-    let cw = images.iter().map(|i| i.width).max().unwrap_or(0);
-    let ch = images.iter().map(|i| i.height).max().unwrap_or(0);
-    let rows = images.len().div_ceil(cols);
-    let w = cw * cols.min(images.len().max(1)) as u32;
-    let mut out = RgbImage::black(w, ch * rows as u32);
-    for (k, img) in images.iter().enumerate() {
-        let (x_off, y_off) = (cw * (k % cols) as u32, ch * (k / cols) as u32);
-        for y in 0..img.height {
-            let src = (y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize;
-            let dst = (((y + y_off) * w + x_off) * 3) as usize;
-            out.data[dst..dst + (img.width * 3) as usize].copy_from_slice(&img.data[src]);
-        }
-    }
-    out
-}
-
-/// Writes an RGB image as PNG.
-pub fn write_png(path: &std::path::Path, img: &RgbImage) -> Result<(), SimError> {
-    let err = |reason: String| SimError::Png {
-        path: path.display().to_string(),
-        reason,
-    };
-    let f = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), img.width, img.height);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
-    w.write_image_data(&img.data).map_err(|e| err(e.to_string()))?;
-    w.finish().map_err(|e| err(e.to_string()))?;
-    Ok(())
 }
 
 #[cfg(test)]

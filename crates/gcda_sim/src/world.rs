@@ -325,6 +325,182 @@ fn tz(len: f64) -> DMat4 {
     DMat4::from_translation(DVec3::new(0.0, 0.0, len))
 }
 
+/// An empty physics world with the bench's gravity, time step and solver tolerances.
+fn bench_physics(dt_secs: f32) -> PhysicsWorld {
+    let mut physics = PhysicsWorld::new();
+    physics.gravity = Vector::new(0.0, 0.0, -9.81);
+    physics.integration_parameters.dt = dt_secs;
+    // Objects are centimetre-sized and the coin is 2 mm thick: rapier's defaults (length unit
+    // 1 m, 5 mm allowed penetration) would let a coin sink half-way into the table.
+    physics.integration_parameters.length_unit = 0.1;
+    physics.integration_parameters.normalized_allowed_linear_error = 0.002;
+    physics
+}
+
+/// Adds the fixed ground body with the table (its top at `z = 0`, covered by the cloth `table`)
+/// and the grey checkered floor below it; returns the table's collider.
+fn add_table_and_floor(physics: &mut PhysicsWorld, table: Material) -> ColliderHandle {
+    let ground = physics.insert_body(RigidBodyBuilder::fixed());
+    let table_groups = InteractionGroups::new(
+        groups::TABLE,
+        groups::OBJECT | groups::FINGERS_LEFT | groups::FINGERS_RIGHT | groups::HELD_LEFT,
+        InteractionTestMode::And,
+    );
+    let table_collider = physics.insert_collider(
+        ColliderBuilder::cuboid(0.9, 0.65, 0.02)
+            .translation(Vector::new(0.0, 0.15, -0.02))
+            .friction(0.4)
+            .collision_groups(table_groups)
+            .user_data(table.to_user_data()),
+        Some(ground),
+    );
+    physics.insert_collider(
+        ColliderBuilder::cuboid(3.0, 3.0, 0.01)
+            .translation(Vector::new(0.0, 0.0, -0.76))
+            .collision_groups(table_groups)
+            .user_data(
+                Material {
+                    rgb: [95, 95, 100],
+                    pattern: Pattern::Checker { cell_mm: 200 },
+                }
+                .to_user_data(),
+            ),
+        Some(ground),
+    );
+    table_collider
+}
+
+impl ArmRig {
+    /// Adds arm `side` to `physics` (links, hand, fingers, in that order) and returns its rig,
+    /// not yet placed (joints zero, gripper open).
+    fn build(physics: &mut PhysicsWorld, config: &WorldConfig, side: ArmSide) -> ArmRig {
+        let b = config.layout.base_m.get(side);
+        let world_from_base = DMat4::from_translation(DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64));
+        let cfg = *config.gripper.get(side);
+        let (links_g, fingers_g, extra) = match side {
+            ArmSide::Left => (groups::LINKS_LEFT, groups::FINGERS_LEFT, Group::NONE),
+            ArmSide::Right => (groups::LINKS_RIGHT, groups::FINGERS_RIGHT, groups::HELD_LEFT),
+        };
+        let link_groups = InteractionGroups::new(links_g, groups::OBJECT | extra, InteractionTestMode::And);
+        let finger_groups = InteractionGroups::new(
+            fingers_g,
+            groups::TABLE | groups::OBJECT | extra,
+            InteractionTestMode::And,
+        );
+        let links = add_links(physics, link_groups);
+        let (hand, hand_collider) = add_hand(physics, &cfg, link_groups);
+        let mut fingers = [RigidBodyHandle::invalid(); 2];
+        let mut finger_colliders = [ColliderHandle::invalid(); 2];
+        let mut finger_joints = [ImpulseJointHandle::invalid(); 2];
+        for (k, s) in [(0usize, -1.0f32), (1, 1.0)] {
+            (fingers[k], finger_colliders[k], finger_joints[k]) =
+                add_finger(physics, &cfg, hand, finger_groups, s);
+        }
+        ArmRig {
+            world_from_base,
+            joints: [0.0; 6],
+            links,
+            hand,
+            hand_collider,
+            fingers,
+            finger_colliders,
+            finger_joints,
+            gripper: 0.0,
+            drift_m: [0.0; 3],
+            gain: [0.0; 3],
+            finger_half_m: cfg.max_half_opening_m,
+            cfg,
+        }
+    }
+}
+
+/// Adds an arm's six kinematic links, each a capsule along its DH segment.
+fn add_links(physics: &mut PhysicsWorld, link_groups: InteractionGroups) -> [RigidBodyHandle; 6] {
+    let mut links = [RigidBodyHandle::invalid(); 6];
+    for (i, link) in links.iter_mut().enumerate() {
+        let h = physics.insert_body(RigidBodyBuilder::kinematic_position_based());
+        // Capsule along local y, resized at every pose update is not possible: use the
+        // DH segment length, which is fixed.
+        let len = segment_length_m(i);
+        physics.insert_collider(
+            ColliderBuilder::capsule_y(0.5 * len, LINK_RADII_M[i])
+                .collision_groups(link_groups)
+                .user_data(Material::plain(LINK_RGB[i]).to_user_data()),
+            Some(h),
+        );
+        *link = h;
+    }
+    links
+}
+
+/// Adds an arm's hand: a kinematic body at the tool-centre point carrying the palm (returned with
+/// the body) and the coupler up to the flange.
+fn add_hand(
+    physics: &mut PhysicsWorld,
+    cfg: &GripperConfig,
+    link_groups: InteractionGroups,
+) -> (RigidBodyHandle, ColliderHandle) {
+    let hand = physics.insert_body(RigidBodyBuilder::kinematic_position_based());
+    let [fx, fy, fz] = cfg.finger_half_extents_m;
+    let palm_half_z = 0.012;
+    let palm_z = -2.0 * fz - palm_half_z;
+    let hand_collider = physics.insert_collider(
+        ColliderBuilder::cuboid(cfg.max_half_opening_m + 2.0 * fx + 0.004, fy + 0.008, palm_half_z)
+            .translation(Vector::new(0.0, 0.0, palm_z))
+            .collision_groups(link_groups)
+            .user_data(Material::plain(HAND_RGB).to_user_data()),
+        Some(hand),
+    );
+    let coupler_len = cfg.tool_length_m - 2.0 * fz - 2.0 * palm_half_z;
+    physics.insert_collider(
+        ColliderBuilder::cylinder(0.5 * coupler_len, 0.033)
+            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+            .translation(Vector::new(0.0, 0.0, palm_z - palm_half_z - 0.5 * coupler_len))
+            .collision_groups(link_groups)
+            .user_data(Material::plain(HAND_RGB).to_user_data()),
+        Some(hand),
+    );
+    (hand, hand_collider)
+}
+
+/// Adds one finger on side `s` of the hand (-1: finger 0 on tool `-x`, +1: finger 1): a dynamic
+/// pad on a prismatic joint to the hand with a force-capped position motor, open. Returns the
+/// finger's body, collider and joint.
+fn add_finger(
+    physics: &mut PhysicsWorld,
+    cfg: &GripperConfig,
+    hand: RigidBodyHandle,
+    finger_groups: InteractionGroups,
+    s: f32,
+) -> (RigidBodyHandle, ColliderHandle, ImpulseJointHandle) {
+    let [fx, _, fz] = cfg.finger_half_extents_m;
+    let fb = physics.insert_body(
+        RigidBodyBuilder::dynamic()
+            .gravity_scale(0.0)
+            .ccd_enabled(false)
+            .angular_damping(5.0),
+    );
+    let collider = physics.insert_collider(
+        ColliderBuilder::new(pad_shape(cfg, -s))
+            .mass(FINGER_MASS_KG)
+            .friction(1.5)
+            // Min: the pads grip objects (>= 1.0) but slide on the table (0.4).
+            .friction_combine_rule(CoefficientCombineRule::Min)
+            .collision_groups(finger_groups)
+            .user_data(Material::plain(FINGER_RGB).to_user_data()),
+        Some(fb),
+    );
+    let open = s * (cfg.max_half_opening_m + fx);
+    let j = PrismaticJointBuilder::new(Vector::X)
+        .local_anchor1(Vector::new(0.0, 0.0, -fz))
+        .local_anchor2(Vector::ZERO)
+        .limits([-(cfg.max_half_opening_m + fx), cfg.max_half_opening_m + fx])
+        .motor_position(open, MOTOR_STIFFNESS, MOTOR_DAMPING)
+        .motor_max_force(cfg.max_force_n * 1.5 + 1.0);
+    let joint = physics.insert_impulse_joint(hand, fb, j);
+    (fb, collider, joint)
+}
+
 /// The simulated bench.
 pub struct World {
     /// The rapier world (bodies, colliders, joints). Read it freely; mutate only through tasks.
@@ -353,138 +529,10 @@ impl World {
                 expected: "in [1e-4, 0.02] s",
             });
         }
-        let mut physics = PhysicsWorld::new();
-        physics.gravity = Vector::new(0.0, 0.0, -9.81);
-        physics.integration_parameters.dt = config.physics_dt_secs;
-        // Objects are centimetre-sized and the coin is 2 mm thick: rapier's defaults (length unit
-        // 1 m, 5 mm allowed penetration) would let a coin sink half-way into the table.
-        physics.integration_parameters.length_unit = 0.1;
-        physics.integration_parameters.normalized_allowed_linear_error = 0.002;
-        let ground = physics.insert_body(RigidBodyBuilder::fixed());
-        let table_groups = InteractionGroups::new(
-            groups::TABLE,
-            groups::OBJECT | groups::FINGERS_LEFT | groups::FINGERS_RIGHT | groups::HELD_LEFT,
-            InteractionTestMode::And,
-        );
-        let table_collider = physics.insert_collider(
-            ColliderBuilder::cuboid(0.9, 0.65, 0.02)
-                .translation(Vector::new(0.0, 0.15, -0.02))
-                .friction(0.4)
-                .collision_groups(table_groups)
-                .user_data(table.to_user_data()),
-            Some(ground),
-        );
-        physics.insert_collider(
-            ColliderBuilder::cuboid(3.0, 3.0, 0.01)
-                .translation(Vector::new(0.0, 0.0, -0.76))
-                .collision_groups(table_groups)
-                .user_data(
-                    Material {
-                        rgb: [95, 95, 100],
-                        pattern: Pattern::Checker { cell_mm: 200 },
-                    }
-                    .to_user_data(),
-                ),
-            Some(ground),
-        );
-        let ur5 = Ur5::default();
-        let mut build = |side: ArmSide| -> Result<ArmRig, SimError> {
-            let b = config.layout.base_m.get(side);
-            let world_from_base = DMat4::from_translation(DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64));
-            let cfg = *config.gripper.get(side);
-            let (links_g, fingers_g, extra) = match side {
-                ArmSide::Left => (groups::LINKS_LEFT, groups::FINGERS_LEFT, Group::NONE),
-                ArmSide::Right => (groups::LINKS_RIGHT, groups::FINGERS_RIGHT, groups::HELD_LEFT),
-            };
-            let link_groups =
-                InteractionGroups::new(links_g, groups::OBJECT | extra, InteractionTestMode::And);
-            let finger_groups = InteractionGroups::new(
-                fingers_g,
-                groups::TABLE | groups::OBJECT | extra,
-                InteractionTestMode::And,
-            );
-            let mut links = [RigidBodyHandle::invalid(); 6];
-            for (i, link) in links.iter_mut().enumerate() {
-                let h = physics.insert_body(RigidBodyBuilder::kinematic_position_based());
-                // Capsule along local y, resized at every pose update is not possible: use the
-                // DH segment length, which is fixed.
-                let len = segment_length_m(i);
-                physics.insert_collider(
-                    ColliderBuilder::capsule_y(0.5 * len, LINK_RADII_M[i])
-                        .collision_groups(link_groups)
-                        .user_data(Material::plain(LINK_RGB[i]).to_user_data()),
-                    Some(h),
-                );
-                *link = h;
-            }
-            let hand = physics.insert_body(RigidBodyBuilder::kinematic_position_based());
-            let [fx, fy, fz] = cfg.finger_half_extents_m;
-            let palm_half_z = 0.012;
-            let palm_z = -2.0 * fz - palm_half_z;
-            let hand_collider = physics.insert_collider(
-                ColliderBuilder::cuboid(cfg.max_half_opening_m + 2.0 * fx + 0.004, fy + 0.008, palm_half_z)
-                    .translation(Vector::new(0.0, 0.0, palm_z))
-                    .collision_groups(link_groups)
-                    .user_data(Material::plain(HAND_RGB).to_user_data()),
-                Some(hand),
-            );
-            let coupler_len = cfg.tool_length_m - 2.0 * fz - 2.0 * palm_half_z;
-            physics.insert_collider(
-                ColliderBuilder::cylinder(0.5 * coupler_len, 0.033)
-                    .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
-                    .translation(Vector::new(0.0, 0.0, palm_z - palm_half_z - 0.5 * coupler_len))
-                    .collision_groups(link_groups)
-                    .user_data(Material::plain(HAND_RGB).to_user_data()),
-                Some(hand),
-            );
-            let mut fingers = [RigidBodyHandle::invalid(); 2];
-            let mut finger_colliders = [ColliderHandle::invalid(); 2];
-            let mut finger_joints = [ImpulseJointHandle::invalid(); 2];
-            for (k, s) in [(0usize, -1.0f32), (1, 1.0)] {
-                let fb = physics.insert_body(
-                    RigidBodyBuilder::dynamic()
-                        .gravity_scale(0.0)
-                        .ccd_enabled(false)
-                        .angular_damping(5.0),
-                );
-                finger_colliders[k] = physics.insert_collider(
-                    ColliderBuilder::new(pad_shape(&cfg, -s))
-                        .mass(FINGER_MASS_KG)
-                        .friction(1.5)
-                        // Min: the pads grip objects (>= 1.0) but slide on the table (0.4).
-                        .friction_combine_rule(CoefficientCombineRule::Min)
-                        .collision_groups(finger_groups)
-                        .user_data(Material::plain(FINGER_RGB).to_user_data()),
-                    Some(fb),
-                );
-                let open = s * (cfg.max_half_opening_m + fx);
-                let j = PrismaticJointBuilder::new(Vector::X)
-                    .local_anchor1(Vector::new(0.0, 0.0, -fz))
-                    .local_anchor2(Vector::ZERO)
-                    .limits([-(cfg.max_half_opening_m + fx), cfg.max_half_opening_m + fx])
-                    .motor_position(open, MOTOR_STIFFNESS, MOTOR_DAMPING)
-                    .motor_max_force(cfg.max_force_n * 1.5 + 1.0);
-                finger_joints[k] = physics.insert_impulse_joint(hand, fb, j);
-                fingers[k] = fb;
-            }
-            Ok(ArmRig {
-                world_from_base,
-                joints: [0.0; 6],
-                links,
-                hand,
-                hand_collider,
-                fingers,
-                finger_colliders,
-                finger_joints,
-                gripper: 0.0,
-                drift_m: [0.0; 3],
-                gain: [0.0; 3],
-                finger_half_m: cfg.max_half_opening_m,
-                cfg,
-            })
-        };
-        let left = build(ArmSide::Left)?;
-        let right = build(ArmSide::Right)?;
+        let mut physics = bench_physics(config.physics_dt_secs);
+        let table_collider = add_table_and_floor(&mut physics, table);
+        let left = ArmRig::build(&mut physics, &config, ArmSide::Left);
+        let right = ArmRig::build(&mut physics, &config, ArmSide::Right);
         let rig = StereoRig::new(&config.layout.camera, &config.preset);
         let mut world = World {
             physics,
@@ -494,26 +542,39 @@ impl World {
                 ..Scene::default()
             },
             rig,
-            ur5,
+            ur5: Ur5::default(),
             arms: Bimanual::new(left, right),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             tick: 0,
             force_torque: ForceTorque::default(),
         };
+        world.draw_gain_errors();
+        world.place_initial(initial)?;
+        Ok(world)
+    }
+
+    /// Draws each arm's per-episode gain errors from the actuation stream and zeroes its creep.
+    fn draw_gain_errors(&mut self) {
         for side in ArmSide::BOTH {
-            let g: [f32; 3] = std::array::from_fn(|_| gauss(&mut world.rng, config.actuation.gain_error));
-            world.arms.get_mut(side).gain = g;
+            let g: [f32; 3] = std::array::from_fn(|_| gauss(&mut self.rng, self.config.actuation.gain_error));
+            let arm = self.arms.get_mut(side);
+            arm.gain = g;
+            arm.drift_m = [0.0; 3];
         }
+    }
+
+    /// Puts both arms at their initial tool poses (elbow-up IK) and grippers, teleported.
+    fn place_initial(&mut self, initial: &BimanualState) -> Result<(), SimError> {
         for side in ArmSide::BOTH {
             let st = initial.get(side);
-            let q = world.elbow_up_ik(side, &st.pose)?;
-            let arm = world.arms.get_mut(side);
+            let q = self.elbow_up_ik(side, &st.pose)?;
+            let arm = self.arms.get_mut(side);
             arm.joints = q;
             arm.gripper = st.gripper.clamp(0.0, 1.0);
-            world.place_arm(side, &q, true);
-            world.set_finger_targets(side, st.gripper, true);
+            self.place_arm(side, &q, true);
+            self.set_finger_targets(side, st.gripper, true);
         }
-        Ok(world)
+        Ok(())
     }
 
     /// The elbow-up IK solution of a world tool pose (used for the initial configuration).
@@ -670,12 +731,7 @@ impl World {
     /// gain errors, creep and noise).
     pub fn reseed_actuation(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
-        for side in ArmSide::BOTH {
-            let g: [f32; 3] = std::array::from_fn(|_| gauss(&mut self.rng, self.config.actuation.gain_error));
-            let arm = self.arms.get_mut(side);
-            arm.gain = g;
-            arm.drift_m = [0.0; 3];
-        }
+        self.draw_gain_errors();
     }
 
     /// Changes the squeezing force of an arm's gripper (newtons).

@@ -7,7 +7,8 @@
 
 use gcda_sim::collect::{CollectConfig, episode_seed, run_episode};
 use gcda_sim::peel::StripId;
-use gcda_sim::tasks::neck_tasks::{PUSH_GRIP_DEPTH_M, PUSH_OFFSET_M, PUSH_TICKS, neck_opened, push_step};
+use gcda_sim::tasks::peel_neck::neck_opened;
+use gcda_sim::tasks::push::{PUSH_GRIP_DEPTH_M, PUSH_OFFSET_M, PUSH_TICKS, push_step};
 use gcda_sim::tasks::{self, TaskSetup, score};
 use gcda_sim::world::ArmTarget;
 use gcda_types::{ActionTypeLabel, ArmSide, Bimanual, SubtaskId, TaskId, VisionPreset};

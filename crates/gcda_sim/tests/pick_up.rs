@@ -254,7 +254,7 @@ fn grasping_through_the_table_scores_zero() {
         }
     }
     assert!(
-        st.world.scene.table_press_n.left > gcda_sim::tasks::banana_tasks::TABLE_COLLISION_N,
+        st.world.scene.table_press_n.left > gcda_sim::tasks::grasp_banana::TABLE_COLLISION_N,
         "{}",
         describe(SubtaskId::GraspBanana, &st)
     );

@@ -13,11 +13,11 @@
 //!   banana stays free where it is and the later subtasks meet it there. The right gripper's force
 //!   cap becomes GraspNeck's.
 //! - **Push* turns the banana in the grip.** A rigid grip would fight the push (see
-//!   [`super::neck_tasks`]); a real parallel gripper lets the banana turn under the push. For
+//!   [`super::push`]); a real parallel gripper lets the banana turn under the push. For
 //!   Push* the fixed joint becomes a spherical joint at the grip point (15 mm inside the pads)
 //!   whose angular motors brake it like the pads' friction ([`PUSH_GRIP_TORQUE_NM`]); after the
 //!   push it is a fixed joint again at the banana's new pose in the hand.
-//! - **The peel model is attached after Push*** ([`super::neck_tasks::attach_peel_model`]): the
+//! - **The peel model is attached after Push*** (`peel_neck::attach_peel_model`): the
 //!   neck hinged, the neck, right and left strips on the banana, as in PeelNeck's start state. It
 //!   is not modelled earlier because the strips are jointed bodies that tear above ~2 N: a strip
 //!   under the banana lying on the table (GraspBanana, PickUp) would carry the banana's weight
@@ -43,12 +43,14 @@
 //! test that the chain is physically consistent); the runtime runs learned policies through the
 //! same hand-overs (`gcda run --task banana`).
 
-use super::{Expert, TaskConfig, banana_tasks, neck_tasks, peel_tasks};
+use super::teleop::{SpeedLimited, step_or_hold};
+use super::{Expert, NoExpert, TaskConfig, peel_neck, push, table_banana};
 use crate::error::SimError;
 use crate::peel::{self, StripId};
+use crate::seeds::Salt;
 use crate::world::{World, groups};
 use gcda_types::{ArmSide, SubtaskId, TaskId};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 use serde::Serialize;
@@ -108,12 +110,7 @@ fn lock_grip(world: &mut World, banana_body: RigidBodyHandle) {
     let Some((hand, banana)) = hand_and_banana(world, banana_body) else {
         return;
     };
-    let joint = FixedJointBuilder::new()
-        .local_frame1(hand.inverse() * banana)
-        .local_frame2(Pose::IDENTITY)
-        .contacts_enabled(false);
-    let hand_body = world.hand_body(ArmSide::Left);
-    world.physics.insert_impulse_joint(hand_body, banana_body, joint);
+    super::banana::fix_to_left_hand(world, &hand, banana_body, banana);
 }
 
 /// Replaces the grip joints by a spherical joint at the grip point, braked by angular motors.
@@ -126,7 +123,7 @@ fn loosen_grip(world: &mut World, banana_body: RigidBodyHandle) {
     };
     let grip = Vector::from_array(gcda_types::push::grip_point(
         &world.tool_pose(ArmSide::Left),
-        neck_tasks::PUSH_GRIP_DEPTH_M,
+        push::PUSH_GRIP_DEPTH_M,
     ));
     let mut joint = SphericalJointBuilder::new()
         .local_anchor1(hand.inverse_transform_point(grip))
@@ -162,10 +159,11 @@ fn hold_groups(world: &mut World) {
     }
 }
 
-/// The per-boundary random stream of a trial.
-fn stream(seed: u64, subtask: SubtaskId, salt: u64) -> ChaCha8Rng {
+/// The per-boundary random stream of a trial: `salt`'s stream of the trial's seed with the
+/// subtask's index in bits 40 and up.
+fn stream(seed: u64, subtask: SubtaskId, salt: Salt) -> ChaCha8Rng {
     let k = subtasks().iter().position(|s| *s == subtask).unwrap_or(0) as u64;
-    ChaCha8Rng::seed_from_u64(seed ^ salt ^ (k << 40))
+    salt.rng(seed ^ (k << 40))
 }
 
 /// Applies the model change at the boundary after `ended` (see the module doc). `seed` is the
@@ -180,7 +178,7 @@ pub fn hand_over(world: &mut World, ended: SubtaskId, seed: u64, cfg: &TaskConfi
                 .scene
                 .banana
                 .as_ref()
-                .is_some_and(|b| banana_tasks::held_by(world, ArmSide::Left, b));
+                .is_some_and(|b| table_banana::held_by(world, ArmSide::Left, b));
             world.set_gripper_max_force(ArmSide::Right, cfg.neck_grip_force_n);
             if !held {
                 return HandOver::BananaNotHeld;
@@ -197,15 +195,15 @@ pub fn hand_over(world: &mut World, ended: SubtaskId, seed: u64, cfg: &TaskConfi
             if !grip_joints(world, body).is_empty() {
                 lock_grip(world, body);
             }
-            neck_tasks::attach_peel_model(world, &mut stream(seed, ended, 0x9ee1_a77a));
+            peel_neck::attach_peel_model(world, &mut stream(seed, ended, Salt::ConsecutivePeelModel));
             HandOver::PeelModelAttached
         }
         SubtaskId::PeelNeck => {
             world.set_gripper_max_force(ArmSide::Right, cfg.peel_grip_force_n);
-            if !neck_tasks::neck_opened(world) {
+            if !peel_neck::neck_opened(world) {
                 return HandOver::FlapsClosed;
             }
-            let mut rng = stream(seed, ended, 0xf1a9_0be0);
+            let mut rng = stream(seed, ended, Salt::ConsecutiveFlaps);
             let mut strips = std::mem::take(&mut world.scene.strips);
             for s in strips.iter_mut().filter(|s| s.id != StripId::Neck) {
                 let angle = rng.random_range(0.96..1.08);
@@ -222,33 +220,18 @@ pub fn hand_over(world: &mut World, ended: SubtaskId, seed: u64, cfg: &TaskConfi
 /// teleoperation interface, as every expert). GraspBanana's expert comes with the start state
 /// ([`start`]).
 pub fn expert_for(world: &World, subtask: SubtaskId, seed: u64) -> Result<Box<dyn Expert>, SimError> {
-    let mut rng = stream(seed, subtask, 0xe4be_7000);
-    let missing = |what: &'static str| SimError::InvalidConfig {
-        field: "consecutive run",
-        value: subtask.name().to_string(),
-        expected: what,
-    };
-    let expert: Box<dyn Expert> = match subtask {
-        SubtaskId::PickUp => banana_tasks::pick_up_expert_from(world, &mut rng),
-        SubtaskId::GraspNeck => super::grasp_neck_expert_from(world, &mut rng),
-        SubtaskId::Push => neck_tasks::push_expert_from(world),
-        SubtaskId::PeelNeck => neck_tasks::peel_neck_expert_from(world, &mut rng)
-            .ok_or_else(|| missing("a banana with its neck strip (attached after Push*)"))?,
-        SubtaskId::ReachRight => peel_tasks::reach_expert_from(world, StripId::Right, &mut rng)
-            .ok_or_else(|| missing("a banana with its right strip"))?,
-        SubtaskId::PeelRight => peel_tasks::peel_expert_from(world, StripId::Right, &mut rng),
-        SubtaskId::Reposition => peel_tasks::reposition_expert_from(world, &mut rng),
-        SubtaskId::ReachLeft => peel_tasks::reach_expert_from(world, StripId::Left, &mut rng)
-            .ok_or_else(|| missing("a banana with its left strip"))?,
-        SubtaskId::PeelLeft => peel_tasks::peel_expert_from(world, StripId::Left, &mut rng),
-        other => {
-            return Err(SimError::UnsupportedSubtask {
-                subtask: other.name(),
-                task: TaskId::Banana.name(),
-            });
-        }
-    };
-    Ok(Box::new(super::SpeedLimited(expert)))
+    let mut rng = stream(seed, subtask, Salt::ConsecutiveExpert);
+    let expert = super::family(subtask)
+        .consecutive_expert(world, &mut rng)
+        .map_err(|e| match e {
+            NoExpert::NotInRun => super::unsupported(TaskId::Banana, subtask),
+            NoExpert::Lacks(what) => SimError::InvalidConfig {
+                field: "consecutive run",
+                value: subtask.name().to_string(),
+                expected: what,
+            },
+        })?;
+    Ok(Box::new(SpeedLimited(expert)))
 }
 
 /// The consecutive run's start: GraspBanana's start state and expert.
@@ -293,7 +276,7 @@ pub fn run_experts(
             if cmd.done {
                 break;
             }
-            if super::step_or_hold(&mut world, &cmd.targets)? {
+            if step_or_hold(&mut world, &cmd.targets)? {
                 refused += 1;
             }
             ticks += 1;

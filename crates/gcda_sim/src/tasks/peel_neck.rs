@@ -1,27 +1,10 @@
-//! Push* (hand-crafted) and PeelNeck: the banana's neck, grasped by the right hand after
-//! GraspNeck, pushed 30 mm to the left, then bent open and pulled down along the banana so that
-//! the neck strip peels off.
-//!
-//! # Push*
-//! The paper: "a pre-defined behavior that pushes the banana's neck 30 mm to the left between
-//! GraspNeck and PeelNeck was adopted to prevent the banana from tilting". [`push_step`] is that
-//! behaviour for the simulator's expert chain, tick by tick: from the right hand's *executed* pose,
-//! [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] (10 mm in world `-x` per 5 Hz tick, three ticks) along the
-//! arc about the left grip point, the hand turning with the banana (`gcda_types::push`), the
-//! left hand holding. It is what the runtime's `gcda_runtime::sequencer::PushConfig` default does
-//! (`Command::Delta` of the same step per tick, from the executed state); keep the constants
-//! equal. No `(Banana, Push)` setup is provided: in the independent start states the left grip is
-//! a rigid joint, which a push would fight instead of turning the banana in the hand as the real
-//! gripper lets it (from PeelNeck's start, seeds 0-5, the push bends the hinged neck open every
-//! time); the consecutive run loosens the grip for the push (`super::consecutive`).
-//! PeelNeck's start state places the push's outcome directly: the banana turned in the left grip
-//! (about the grip point) so that the right hand's grip point on the neck sits 30 mm further in
-//! `-x`, the right hand closed on it.
+//! PeelNeck: the right hand, closed on the banana's neck after GraspNeck and Push*, bends the
+//! neck open and pulls it down along the banana so that the neck strip peels off.
 //!
 //! # PeelNeck start state
 //! As GraspNeck's banana (shape, left-hand pose, lean, yaw drawn as there; cloth, 0-3
-//! distractors), then the push (above); the neck hinged (see [`crate::peel`]: bends on a spring,
-//! snaps open at 0.30-0.40 rad, 0.08-0.12 N m/rad); the neck strip (concave side, facing the right
+//! distractors), then the push ([`super::push`]); the neck hinged (see [`crate::peel`]: bends on
+//! a spring, snaps open at 0.30-0.40 rad, 0.08-0.12 N m/rad); the neck strip (concave side, facing the right
 //! arm, azimuth 0-0.2 rad, 10-12 mm wide, four segments, tear thresholds per episode) and the
 //! right and left strips on the banana, none opened yet; the pulp breaks when a right finger
 //! presses it above 12-16 N. The right hand is closed on the neck (4 N cap), its TCP 60-75 % of
@@ -46,75 +29,67 @@
 //! segment of the neck strip came off the pulp, 0.5 if the neck was opened (the strip not
 //! entirely peeled), 0 if the neck was crushed, the pulp broke, or nothing opened.
 
-use super::{ClosedPull, ExpertCommand, HeldBananaHand, TaskConfig, TaskSetup, hold, pose_of};
+use super::banana::{HeldBananaHand, fix_to_left_hand, grip_in_hand, gripped_banana_pose, neck_centre};
+use super::motion::{ClosedPull, hold, pose_of, rotate_about};
+use super::push::push_turn;
+use super::{
+    Expert, ExpertCommand, NoExpert, Subtask, TaskConfig, TaskSetup, distractor_count, start_world,
+    stiff_grip_contacts,
+};
 use crate::error::SimError;
 use crate::objects::{self, BananaShape};
 use crate::peel::{self, NeckSpec, PeelStrip, StripId, StripSpec, TearStrength};
-use crate::world::{ArmTarget, World, WorldConfig};
-use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
+use crate::seeds::Salt;
+use crate::world::{ArmTarget, World};
+use gcda_types::{ArmSide, ArmState, Bimanual};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 
-/// Push*'s total displacement of the right hand, world frame, metres: 30 mm to the robot's left.
-pub const PUSH_OFFSET_M: [f32; 3] = [-0.03, 0.0, 0.0];
-/// Ticks over which Push* spreads its displacement.
-pub const PUSH_TICKS: usize = 3;
+/// PeelNeck in the table of subtasks.
+pub(crate) struct PeelNeck;
+
+impl Subtask for PeelNeck {
+    fn setup(&self, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+        setup_peel_neck(seed, cfg)
+    }
+
+    /// The neck's middle (the expert looks at the neck's base and then the peel's front).
+    fn look_point(&self, world: &World) -> Option<Vector> {
+        neck_centre(world)
+    }
+
+    /// See the module doc.
+    fn score(&self, world: &World) -> f32 {
+        let Some(banana) = world.scene.banana.as_ref() else {
+            return 0.0;
+        };
+        if banana.neck_broken || banana.pulp_broken || !banana.neck_opened() {
+            0.0
+        } else if neck_strip(world).is_some_and(|s| s.entirely_torn()) {
+            1.0
+        } else {
+            0.5
+        }
+    }
+
+    /// From the world after Push* with the peel model attached ([`attach_peel_model`]).
+    fn consecutive_expert(&self, world: &World, rng: &mut ChaCha8Rng) -> Result<Box<dyn Expert>, NoExpert> {
+        peel_neck_expert_from(world, rng).ok_or(NoExpert::Lacks(
+            "a banana with its neck strip (attached after Push*)",
+        ))
+    }
+}
+
 /// Most ticks of PeelNeck's bending (local) phase before the expert pulls anyway.
 pub const MAX_BEND_TICKS: usize = 20;
 /// Wrist force at which the bending expert has slowed to half its step, newtons.
 const FEEL_FORCE_N: f32 = 3.0;
 /// Gripper command while reaching into the neck before the (unrecorded) closing ticks.
 const PRESHAPE: f32 = 0.35;
-
-/// How far inside the left pads Push* turns the banana about, along the left tool axis, metres
-/// (the grip point of the start states that put a banana in the left hand).
-pub const PUSH_GRIP_DEPTH_M: f32 = 0.015;
-
-/// One tick of Push*: the right hand's executed pose moved [`PUSH_OFFSET_M`] / [`PUSH_TICKS`] along
-/// the arc about the left grip point ([`gcda_types::push::push_pose`], as the runtime's Push*
-/// does), the gripper as it is (closed on the neck); the left hand at `left`.
-pub fn push_step(world: &World, left: ArmTarget) -> Bimanual<ArmTarget> {
-    let mut right = hold(world, ArmSide::Right);
-    let pivot = gcda_types::push::grip_point(&world.tool_pose(ArmSide::Left), PUSH_GRIP_DEPTH_M);
-    let step = PUSH_OFFSET_M.map(|d| d / PUSH_TICKS as f32);
-    right.pose = gcda_types::push::push_pose(&right.pose, pivot, step);
-    Bimanual::new(left, right)
-}
-
 /// Whether the banana's neck has been opened (PeelNeck's global/local boundary).
 pub fn neck_opened(world: &World) -> bool {
     world.scene.banana.as_ref().is_some_and(|b| b.neck_opened())
-}
-
-/// Rotation by `angle` about `axis` through `pivot`, applied to `pose`.
-fn rotate_about(pose: Pose, pivot: Vector, axis: Vector, angle: f32) -> Pose {
-    let r = Rotation::from_axis_angle(axis, angle);
-    Pose::from_parts(pivot + r * (pose.translation - pivot), r * pose.rotation)
-}
-
-/// Push*'s outcome as a turn of the banana in the left grip: the axis and angle of the rotation
-/// about `pivot` (the left grip point) that moves `grasp` (the right hand's grip point on the
-/// neck) by [`PUSH_OFFSET_M`]'s length along its direction. The axis is `r x d` (`r = grasp -
-/// pivot`, `d` the offset), so the point moves in the plane of `r` and `d`; the angle is solved
-/// by a few Newton steps from the small-angle guess `|d| / |r x d^|` (being a turn, it also
-/// moves the point a few millimetres along `r`'s normal in that plane, up or down).
-fn push_turn(pivot: Vector, grasp: Vector) -> (Vector, f32) {
-    let r = grasp - pivot;
-    let d = Vector::from_array(PUSH_OFFSET_M);
-    let dir = d.normalize_or(-Vector::X);
-    let axis = r.cross(d).normalize_or(Vector::Y);
-    let mut angle = (d.length() / r.cross(dir).length().max(1e-3)).clamp(-1.0, 1.0);
-    for _ in 0..6 {
-        let rr = Rotation::from_axis_angle(axis, angle) * r;
-        let f = (rr - r).dot(dir) - d.length();
-        let df = axis.cross(rr).dot(dir);
-        if df.abs() < 1e-6 {
-            break;
-        }
-        angle = (angle - f / df).clamp(-1.0, 1.0);
-    }
-    (axis, angle)
 }
 
 /// The neck strip of the world.
@@ -230,7 +205,7 @@ impl PeelNeckExpert {
     }
 }
 
-impl super::Expert for PeelNeckExpert {
+impl Expert for PeelNeckExpert {
     fn step(&mut self, world: &World) -> ExpertCommand {
         if matches!(self.phase, NeckPhase::Bend(_)) && neck_opened(world) {
             // The neck gave: from here on the peeling pull (global).
@@ -263,11 +238,7 @@ impl super::Expert for PeelNeckExpert {
             }
         };
         self.last = right;
-        ExpertCommand {
-            targets: Bimanual::new(self.left, right),
-            look_at_m: look,
-            done,
-        }
+        ExpertCommand::new(self.left, right, look, done)
     }
 }
 
@@ -312,7 +283,7 @@ fn bend_frame(shape: &BananaShape, neck_azimuth: f32) -> (Vector, Vector) {
 
 /// PeelNeck's expert for the consecutive run ([`super::consecutive`]), from the world after
 /// Push* with the peel model attached ([`attach_peel_model`]). `None` without a neck strip.
-pub(super) fn peel_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Option<Box<dyn super::Expert>> {
+fn peel_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Option<Box<dyn Expert>> {
     let banana = world.scene.banana.as_ref()?;
     let azimuth = neck_strip(world)?.azimuth_rad;
     let frame = bend_frame(&banana.shape, azimuth);
@@ -326,44 +297,6 @@ pub(super) fn peel_neck_expert_from(world: &World, rng: &mut ChaCha8Rng) -> Opti
     )))
 }
 
-/// Push* as an expert of the consecutive run: [`push_step`] for [`PUSH_TICKS`] ticks, the left
-/// hand holding; the operator looks at the neck.
-struct PushExpert {
-    k: usize,
-    left: ArmTarget,
-}
-
-impl super::Expert for PushExpert {
-    fn step(&mut self, world: &World) -> ExpertCommand {
-        let look = world
-            .scene
-            .banana
-            .as_ref()
-            .and_then(|b| b.neck_centre_in_world(&world.physics))
-            .unwrap_or(Vector::ZERO);
-        let done = self.k >= PUSH_TICKS;
-        self.k += 1;
-        let targets = if done {
-            Bimanual::new(self.left, hold(world, ArmSide::Right))
-        } else {
-            push_step(world, self.left)
-        };
-        ExpertCommand {
-            targets,
-            look_at_m: look,
-            done,
-        }
-    }
-}
-
-/// Push*'s expert for the consecutive run, from the world as GraspNeck left it.
-pub(super) fn push_expert_from(world: &World) -> Box<dyn super::Expert> {
-    Box::new(PushExpert {
-        k: 0,
-        left: hold(world, ArmSide::Left),
-    })
-}
-
 /// The peel model of PeelNeck's start state, attached in place to the banana of the consecutive
 /// run after Push* (see [`super::consecutive`]): the neck hinged (bends on a spring, snaps open),
 /// the neck, right and left strips on the banana, none opened; the pulp breaks above 12-16 N.
@@ -371,7 +304,7 @@ pub(super) fn push_expert_from(world: &World) -> Box<dyn super::Expert> {
 /// face in PeelNeck's start state: the neck strip towards the right arm (`+x`, plus 0-0.2 rad),
 /// the right strip 60-120 degrees round from it where the surface faces the camera most, the
 /// left strip opposite the right one (away from the camera). Does nothing without a banana.
-pub(super) fn attach_peel_model(world: &mut World, rng: &mut ChaCha8Rng) {
+pub(crate) fn attach_peel_model(world: &mut World, rng: &mut ChaCha8Rng) {
     let Some(mut banana) = world.scene.banana.take() else {
         return;
     };
@@ -438,9 +371,9 @@ pub(super) fn attach_peel_model(world: &mut World, rng: &mut ChaCha8Rng) {
 }
 
 /// PeelNeck (see the module doc).
-pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
     // The banana: its own stream (shared between episodes with `banana_seed`).
-    let mut brng = ChaCha8Rng::seed_from_u64(cfg.banana_seed.unwrap_or(seed) ^ 0x9ec4_ba7a);
+    let mut brng = Salt::PeelNeckBanana.rng(cfg.banana_seed.unwrap_or(seed));
     let table = objects::random_table_in(cfg.backdrop, &mut brng);
     let shape = BananaShape::random(&mut brng);
     let left0 = HeldBananaHand::GRASP_NECK.draw(&mut brng);
@@ -463,10 +396,10 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     ];
     let neck_spec = NeckSpec::random(&mut brng);
     let pulp_crush_n = brng.random_range(12.0..16.0);
-    let n_d = brng.random_range(cfg.distractors[0]..=cfg.distractors[1].max(cfg.distractors[0]));
+    let n_d = distractor_count(cfg, &mut brng);
     let mut drng = ChaCha8Rng::seed_from_u64(brng.random());
     // The hand and the expert: the episode's stream.
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9ec4_0417);
+    let mut rng = Salt::PeelNeckExpert.rng(seed);
     let grip_depth_frac = rng.random_range(0.6..0.75);
     let yaw_jitter = rng.random_range(-0.3..0.3);
 
@@ -474,9 +407,8 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
     // it there exactly).
     let left_iso = crate::world::pose_to_iso(&left0.pose);
     let banana_rot = Rotation::from_rotation_z(yaw) * Rotation::from_rotation_y(-lean);
-    let grip_world = left_iso.translation - (left_iso.rotation * Vector::Z) * 0.015;
-    let (grip_local, _) = shape.axis_at(0.25 * shape.length_m);
-    let before = Pose::from_parts(grip_world - banana_rot * grip_local, banana_rot);
+    let grip_world = grip_in_hand(&left_iso);
+    let before = gripped_banana_pose(&shape, banana_rot, grip_world, 0.25);
     let (top, tangent) = shape.axis_at(shape.length_m);
     let tip_local = top + tangent * (shape.neck_length_m + shape.thickness_m * 0.3);
     let grasp_local = tip_local - tangent * (grip_depth_frac * shape.neck_length_m);
@@ -496,26 +428,15 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
         gripper: PRESHAPE,
     };
 
-    let wcfg = WorldConfig {
-        seed: seed ^ 0x5eed_9ec4,
-        ..cfg.world
-    };
-    let mut world = World::new(wcfg, &Bimanual::new(left0, right0), table)?;
-    world.physics.integration_parameters.contact_softness =
-        SpringCoefficients::new(super::GRIP_CONTACT_HZ, super::GRIP_CONTACT_DAMPING);
+    let init = Bimanual::new(left0, right0);
+    let mut world = start_world(cfg, seed, Salt::PeelNeckWorld, &init, table)?;
+    stiff_grip_contacts(&mut world);
     world.set_gripper_max_force(ArmSide::Right, cfg.neck_grip_force_n);
     let left_iso = world.tool_iso(ArmSide::Left);
     let mut banana = objects::add_banana(&mut world.physics, &shape, banana_pose);
     peel::hinge_neck(&mut world.physics, &mut banana, neck_spec);
     banana.pulp_crush_force_n = pulp_crush_n;
-    world.physics.insert_impulse_joint(
-        world.hand_body(ArmSide::Left),
-        banana.body,
-        FixedJointBuilder::new()
-            .local_frame1(left_iso.inverse() * banana_pose)
-            .local_frame2(Pose::IDENTITY)
-            .contacts_enabled(false),
-    );
+    fix_to_left_hand(&mut world, &left_iso, banana.body, banana_pose);
     for spec in &strips {
         let strip = peel::add_strip(&mut world.physics, banana.body, &shape, spec);
         world.scene.strips.push(strip);
@@ -536,54 +457,6 @@ pub(super) fn setup_peel_neck(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, 
         world.step_tick(&Bimanual::new(left, closed))?;
     }
     let expert = peel_neck_expert(&world, &mut rng, pivot_b, (bend_axis_local, n_local), left);
-    Ok(TaskSetup {
-        look_start_m: world.tool_iso(ArmSide::Right).translation,
-        world,
-        expert: Box::new(expert),
-        effective_arm: ArmSide::Right,
-        effective_finger: None,
-        case: HardToReachCase::Normal,
-    })
-}
-
-/// PeelNeck's score (see the module doc).
-pub(super) fn score_peel_neck(world: &World) -> f32 {
-    let Some(banana) = world.scene.banana.as_ref() else {
-        return 0.0;
-    };
-    if banana.neck_broken || banana.pulp_broken || !banana.neck_opened() {
-        0.0
-    } else if neck_strip(world).is_some_and(|s| s.entirely_torn()) {
-        1.0
-    } else {
-        0.5
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The turn moves the grasp point 30 mm to the left for grasp points 10-20 cm above the
-    /// grip, leaning either way; being a turn, it also moves it up or down (up to 14 mm for a
-    /// banana leaning 0.5 rad to the right) and, for a point off the `x`-`z` plane, by up to
-    /// 2 mm along `y`.
-    #[test]
-    fn push_turn_moves_the_grasp_point_thirty_millimetres_left() {
-        let pivot = Vector::new(-0.07, 0.05, 0.12);
-        for (dx, dy, dz) in [
-            (0.0, 0.0, 0.15),
-            (0.04, -0.02, 0.12),
-            (-0.03, 0.03, 0.18),
-            (0.06, 0.0, 0.1),
-        ] {
-            let grasp = pivot + Vector::new(dx, dy, dz);
-            let (axis, angle) = push_turn(pivot, grasp);
-            let moved = rotate_about(Pose::from_parts(grasp, Rotation::IDENTITY), pivot, axis, angle);
-            let d = moved.translation - grasp;
-            let want = Vector::from_array(PUSH_OFFSET_M);
-            assert!((d.x - want.x).abs() < 1e-4, "{d:?}");
-            assert!(d.y.abs() < 0.002 && d.z.abs() < 0.015, "{d:?}");
-        }
-    }
+    let look_start_m = world.tool_iso(ArmSide::Right).translation;
+    Ok(TaskSetup::new(world, expert, ArmSide::Right, look_start_m))
 }

@@ -25,18 +25,49 @@
 //! 1 cm inside the tray's edges, its bottom within 1 cm of the tray's top) and neither hand
 //! touches it; else 0.
 
-use super::{ExpertCommand, TaskConfig, TaskSetup, hold, pose_of, tool_down};
+use super::motion::{hold, min_jerk, pose_of, tool_down};
+use super::support::{bowl, bowl_middle};
+use super::{Expert, ExpertCommand, Subtask, TaskConfig, TaskSetup, settle, start_world, touching};
 use crate::error::SimError;
 use crate::objects;
-use crate::world::{ArmTarget, World, WorldConfig, groups};
-use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use crate::seeds::Salt;
+use crate::world::{ArmTarget, World, groups};
+use gcda_types::{ArmSide, ArmState, Bimanual};
+use rand::Rng;
 use rapier3d::prelude::*;
 
-/// The bowl's body translation (bottom centre), radius and wall height.
-fn bowl(world: &World) -> (Vector, f32, f32) {
-    super::SupportExpert::bowl(world)
+/// Move in the table of subtasks.
+pub(crate) struct Move;
+
+impl Subtask for Move {
+    fn setup(&self, seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+        setup_move(seed, cfg)
+    }
+
+    /// The bowl's middle (the expert looks at the bowl, then at the tray while lowering).
+    fn look_point(&self, world: &World) -> Option<Vector> {
+        bowl_middle(world)
+    }
+
+    /// See the module doc.
+    fn score(&self, world: &World) -> f32 {
+        let (Some(bowl), Some(tray)) = (world.scene.bowl.as_ref(), world.scene.tray) else {
+            return 0.0;
+        };
+        let Some(body) = world.physics.bodies.get(bowl.body) else {
+            return 0.0;
+        };
+        let upright = (body.rotation() * Vector::Z).z > 0.97;
+        let p = body.translation();
+        let on_tray = tray.covers(p, 0.01) && (p.z - tray.top_centre_m.z).abs() < 0.01;
+        let released = ArmSide::BOTH.iter().all(|&s| {
+            world
+                .finger_colliders(s)
+                .iter()
+                .all(|&f| bowl.colliders.iter().all(|&c| !touching(world, f, c)))
+        });
+        if upright && on_tray && released { 1.0 } else { 0.0 }
+    }
 }
 
 /// A leg of the carry: both hands follow the same minimum-jerk translation.
@@ -69,7 +100,7 @@ impl MoveExpert {
         for leg in &self.legs {
             if k < t0 + leg.ticks {
                 let tau = ((k - t0 + 1) as f32 / leg.ticks as f32).clamp(0.0, 1.0);
-                let s = super::min_jerk(tau);
+                let s = min_jerk(tau);
                 return (
                     from.lerp(leg.to, s) + leg.via * (std::f32::consts::PI * tau).sin(),
                     false,
@@ -86,7 +117,7 @@ impl MoveExpert {
     }
 }
 
-impl super::Expert for MoveExpert {
+impl Expert for MoveExpert {
     fn step(&mut self, world: &World) -> ExpertCommand {
         let (c, _, h) = bowl(world);
         let k = self.k;
@@ -129,8 +160,8 @@ impl super::Expert for MoveExpert {
     }
 }
 
-pub(super) fn setup_move(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0b0e_1000);
+fn setup_move(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimError> {
+    let mut rng = Salt::MoveScene.rng(seed);
     let table = objects::random_table_in(cfg.backdrop, &mut rng);
     let radius = rng.random_range(0.06..0.08);
     let height = rng.random_range(0.05..0.07);
@@ -164,11 +195,7 @@ pub(super) fn setup_move(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimEr
         gripper: 1.0,
     };
     let init = Bimanual::new(at_wall(-1.0), at_wall(1.0));
-    let wcfg = WorldConfig {
-        seed: seed ^ 0x5eed_b0e2,
-        ..cfg.world
-    };
-    let mut world = World::new(wcfg, &init, table)?;
+    let mut world = start_world(cfg, seed, Salt::MoveWorld, &init, table)?;
     // Rapier's default contact softness here, unlike the banana worlds' stiff grip contacts
     // (`super::GRIP_CONTACT_HZ`): the paddles hold the bowl by a position squeeze, and softer
     // contacts widen the squeeze that holds it without popping it out (measured over 50
@@ -209,8 +236,7 @@ pub(super) fn setup_move(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimEr
     let mid = [0.5 * (xy[0] + tray_xy[0]), 0.5 * (xy[1] + tray_xy[1])];
     let avoid = [xy, tray_xy, mid, [-0.32, -0.05], [0.32, -0.05]];
     world.scene.distractors = objects::add_distractors(&mut world.physics, n_d, &avoid, 0.13, &mut rng);
-    let hold_t = init.map(|_, s| ArmTarget::from(s));
-    world.step_tick(&hold_t)?;
+    settle(&mut world, &init)?;
     let start = Bimanual::from_fn(|s| world.tool_iso(s));
     let out = Bimanual::new(-Vector::X, Vector::X);
     let lift = rng.random_range(0.04..0.07);
@@ -252,38 +278,7 @@ pub(super) fn setup_move(seed: u64, cfg: &TaskConfig) -> Result<TaskSetup, SimEr
         k: 0,
         last: Bimanual::from_fn(|s| hold(&world, s)),
     };
-    Ok(TaskSetup {
-        look_start_m: c,
-        world,
-        expert: Box::new(expert),
-        effective_arm: ArmSide::Right,
-        effective_finger: None,
-        case: HardToReachCase::Normal,
-    })
-}
-
-/// Move's score (see the module header).
-pub(super) fn score_move(world: &World) -> f32 {
-    let (Some(bowl), Some(tray)) = (world.scene.bowl.as_ref(), world.scene.tray) else {
-        return 0.0;
-    };
-    let Some(body) = world.physics.bodies.get(bowl.body) else {
-        return 0.0;
-    };
-    let upright = (body.rotation() * Vector::Z).z > 0.97;
-    let p = body.translation();
-    let on_tray = tray.covers(p, 0.01) && (p.z - tray.top_centre_m.z).abs() < 0.01;
-    let released = ArmSide::BOTH.iter().all(|&s| {
-        world.finger_colliders(s).iter().all(|&f| {
-            bowl.colliders.iter().all(|&c| {
-                !world
-                    .physics
-                    .contact_pair(f, c)
-                    .is_some_and(|p| p.has_any_active_contact())
-            })
-        })
-    });
-    if upright && on_tray && released { 1.0 } else { 0.0 }
+    Ok(TaskSetup::new(world, expert, ArmSide::Right, c))
 }
 
 #[cfg(test)]
