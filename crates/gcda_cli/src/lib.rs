@@ -18,24 +18,40 @@ where
     T: Into<OsString> + Clone,
 {
     let cli = cli::Cli::parse_from(args);
-    init_tracing(cli.verbose);
+    init_tracing(cli.verbose)?;
     commands::dispatch(cli.command)
 }
 
-fn init_tracing(verbose: u8) {
+/// Logs to stderr at `-v`'s level, or at `GCDA_LOG`'s filter when that is set. A `GCDA_LOG` that
+/// does not parse is refused: dropping it silently would hide the very lines it asked for.
+fn init_tracing(verbose: u8) -> anyhow::Result<()> {
     let default = match verbose {
         0 => "warn,gcda=info",
         1 => "info",
         _ => "debug",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_env("GCDA_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let filter = match std::env::var_os("GCDA_LOG") {
+        Some(value) if !value.is_empty() => {
+            let text = value.to_str().ok_or_else(|| {
+                anyhow::anyhow!(
+                    "GCDA_LOG: not UTF-8 text (expected a tracing filter such as `info` or `gcda=debug`)"
+                )
+            })?;
+            tracing_subscriber::EnvFilter::try_new(text).map_err(|e| {
+                anyhow::anyhow!(
+                    "GCDA_LOG={text:.80}: {e} (expected a tracing filter such as `info`, `gcda=debug` or `warn,gcda_train=trace`)"
+                )
+            })?
+        }
+        _ => tracing_subscriber::EnvFilter::new(default),
+    };
     // A second init (tests calling `run` twice) is harmless: keep the first subscriber.
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
+    Ok(())
 }
 
 /// Whether `err` comes from writing to a closed pipe (`gcda tasks | head -1`): the reader has

@@ -143,6 +143,60 @@ fn options_that_cannot_mean_anything_are_refused() {
             vec!["sim", "consecutive", "--episodes", "0"],
             &["--episodes", "at least 1"],
         ),
+        (
+            [&run[..], &["--max-steps", "10000000000"]].concat(),
+            &["--max-steps", "more than 100000"],
+        ),
+        (
+            [&run[..], &["--atc-frames", "4294967296"]].concat(),
+            &["--atc-frames", "more than 100"],
+        ),
+        (
+            vec![
+                "bench",
+                "gaze-synthetic",
+                "--steps",
+                "1",
+                "--gaze-shift-px",
+                "100000",
+                "--out",
+                "gs",
+            ],
+            &["--gaze-shift-px", "expected under 36"],
+        ),
+        (
+            vec![
+                "bench",
+                "gaze-synthetic",
+                "--steps",
+                "1",
+                "--distractors",
+                "100000",
+                "--out",
+                "gs",
+            ],
+            &["--distractors", "at most 16"],
+        ),
+        (
+            vec!["sim", "consecutive", "--episodes", "1", "--pictures", "2"],
+            &["--pictures", "--out"],
+        ),
+        (
+            [
+                &train[..],
+                &["--method", "nogc-both", "--goal-statistics", "all-frames"],
+            ]
+            .concat(),
+            &["goal_statistics", "no goal-conditioned global-action network"],
+        ),
+        (
+            [
+                &train[..],
+                &["--only", "local", "--goal-statistics", "all-frames"],
+            ]
+            .concat(),
+            &["goal_statistics", "no goal-conditioned global-action network"],
+        ),
         // Options the subtask has no use for.
         (
             [&train[..], &["--next-data", "next"]].concat(),
@@ -194,7 +248,7 @@ fn options_that_cannot_mean_anything_are_refused() {
                 "0",
             ]
             .to_vec(),
-            &["--stream-idle-timeout-s", "must be above 0"],
+            &["--stream-idle-timeout-s", "must be at least 0.5"],
         ),
         // Scene options the task's scenes do not read.
         (
@@ -334,6 +388,28 @@ fn options_that_cannot_mean_anything_are_refused() {
             vec!["eval", "ablation", "--runs", "runs", "--out", "runs"],
             &["--out runs", "inside --runs runs"],
         ),
+        // Outputs that cannot be written are refused before the work, not after it.
+        (
+            [&run[..], &["--json", "."]].concat(),
+            &["--json .", "a folder, expected a file"],
+        ),
+        (
+            [
+                "serve",
+                "--task",
+                "banana",
+                "--models",
+                "run",
+                "--stream-idle-timeout-s",
+                "1e-300",
+            ]
+            .to_vec(),
+            &["--stream-idle-timeout-s", "1e-300", "must be at least 0.5"],
+        ),
+        (
+            [&train[..], &["--resume"]].concat(),
+            &["holds no run to resume", "without --resume"],
+        ),
     ];
     for (args, needles) in cases {
         refused(&gcda(&args, dir.path()), needles);
@@ -432,6 +508,57 @@ fn appends_and_training_inputs_are_checked() {
     };
     let train = |out: &str| train_with(out, &[]);
     refused(&train("data"), &["dataset directory"]);
+    // Pictures are not written into a dataset; a subtask of another task is named as such.
+    refused(
+        &gcda(&["dataset", "view", "data", "--out", "data/pictures"], dir.path()),
+        &["--out data/pictures", "inside the dataset"],
+    );
+    refused(
+        &gcda(
+            &[
+                "sim",
+                "render",
+                "--task",
+                "pick-coin",
+                "--subtask",
+                "grasp-neck",
+                "--out",
+                "pictures",
+            ],
+            dir.path(),
+        ),
+        &["grasp-neck is not part of task pick-coin"],
+    );
+    assert!(!dir.path().join("pictures").exists());
+    std::fs::write(dir.path().join("notes.txt"), "mine").unwrap();
+    refused(
+        &gcda(&["dataset", "validate", "notes.txt"], dir.path()),
+        &["notes.txt", "a file, not a dataset directory"],
+    );
+    refused(
+        &gcda(
+            &[
+                "run",
+                "--task",
+                "pick-coin",
+                "--models",
+                "run",
+                "--sim",
+                "--record",
+                "notes.txt",
+            ],
+            dir.path(),
+        ),
+        &["--record notes.txt", "a file, expected a folder"],
+    );
+    // A log filter that does not parse is refused, not dropped.
+    let o = Command::new(env!("CARGO_BIN_EXE_gcda"))
+        .args(["tasks"])
+        .env("GCDA_LOG", "[[[")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    refused(&o, &["GCDA_LOG=[[[", "tracing filter"]);
     std::fs::create_dir(dir.path().join("notes")).unwrap();
     std::fs::write(dir.path().join("notes/todo.txt"), "mine").unwrap();
     refused(&train("notes"), &["notes", "not empty"]);

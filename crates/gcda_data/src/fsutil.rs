@@ -16,13 +16,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 static NONCE: AtomicU64 = AtomicU64::new(0);
 
 fn parent_and_name(root: &Path) -> Result<(PathBuf, String)> {
+    let conflict = |detail: &str| DataError::Conflict {
+        path: root.into(),
+        detail: detail.into(),
+    };
     let name = root
         .file_name()
-        .and_then(|n| n.to_str())
-        .ok_or_else(|| DataError::Conflict {
-            path: root.into(),
-            detail: "dataset path has no file name".into(),
-        })?
+        .ok_or_else(|| conflict("the dataset path ends without a folder name (`..` or `/`)"))?
+        .to_str()
+        .ok_or_else(|| conflict("the dataset's folder name is not UTF-8 text"))?
         .to_string();
     let parent = match root.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -219,55 +221,96 @@ fn sync_tree(dir: &Path) -> Result<()> {
     sync_dir(dir)
 }
 
-/// An advisory lock on a dataset path held by one writer (`.<name>.gcda-lock` with its pid).
-/// A lock whose process is gone (a killed `collect`) is taken over.
+/// An advisory lock on a dataset path held by one writer: `.<name>.gcda-lock` beside the
+/// dataset (the dataset folder itself appears only at the first commit), locked with the
+/// operating system's file lock (`flock`) and holding the writer's pid for the message a second
+/// writer gets. The system releases the lock when its process ends however it ends, so a killed
+/// `collect` never blocks the folder, whatever pid the file names (the file itself stays behind
+/// until the next writer takes it over and removes it).
 #[derive(Debug)]
 pub(crate) struct Lock {
     path: PathBuf,
+    /// The locked file; `None` once [`Lock::abandon`]ed.
+    file: Option<fs::File>,
 }
 
 impl Lock {
     pub(crate) fn acquire(root: &Path) -> Result<Self> {
+        use std::io::Write;
         let (parent, name) = parent_and_name(root)?;
         create_dir_all(&parent)?;
         let path = parent.join(format!(".{name}.gcda-lock"));
-        let me = std::process::id();
-        for _ in 0..2 {
-            match fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    let _ = write!(f, "{me}");
-                    return Ok(Self { path });
+        // A holder that ends between our open and our lock removes the file: the lock we then
+        // get is on a file nobody else can find, so check that the path still names it.
+        for _ in 0..8 {
+            let mut file = fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(|e| DataError::io(&path, "open lock", e))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(fs::TryLockError::WouldBlock) => {
+                    let holder = fs::read_to_string(&path).unwrap_or_default();
+                    return Err(DataError::Conflict {
+                        path: root.into(),
+                        detail: format!(
+                            "locked by a running writer (pid {}; lock file {})",
+                            holder.trim(),
+                            path.display()
+                        ),
+                    });
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = fs::read_to_string(&path)
-                        .ok()
-                        .and_then(|s| s.trim().parse::<u32>().ok());
-                    let alive = holder.is_some_and(|p| Path::new(&format!("/proc/{p}")).exists());
-                    if alive && cfg!(target_os = "linux") {
-                        return Err(DataError::Conflict {
-                            path: root.into(),
-                            detail: format!(
-                                "locked by a running writer (pid {}; lock file {})",
-                                holder.unwrap_or(0),
-                                path.display()
-                            ),
-                        });
-                    }
-                    let _ = fs::remove_file(&path); // stale lock of a dead process
-                }
-                Err(e) => return Err(DataError::io(&path, "create lock", e)),
+                Err(fs::TryLockError::Error(e)) => return Err(DataError::io(&path, "lock", e)),
             }
+            if !same_file(&file, &path) {
+                continue;
+            }
+            file.set_len(0)
+                .and_then(|()| write!(file, "{}", std::process::id()))
+                .map_err(|e| DataError::io(&path, "write lock", e))?;
+            return Ok(Self {
+                path,
+                file: Some(file),
+            });
         }
         Err(DataError::Conflict {
             path: root.into(),
             detail: format!("could not take lock {}", path.display()),
         })
     }
+
+    /// Releases the lock as a killed process does, leaving the lock file behind (tests of what
+    /// a kill leaves).
+    pub(crate) fn abandon(mut self) {
+        self.file = None;
+        std::mem::forget(self);
+    }
+}
+
+/// Whether the open `file` is the file `path` names now.
+fn same_file(file: &fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
+        true
+    }
 }
 
 impl Drop for Lock {
     fn drop(&mut self) {
+        // Remove while still holding the lock, so no writer can lock the file being removed
+        // unnoticed (the next one checks that the path still names what it locked).
         let _ = fs::remove_file(&self.path);
     }
 }

@@ -372,6 +372,25 @@ impl GcdaMeta {
                 "self_sha256 does not match the content (file corrupted or edited)",
             ));
         }
+        if me.format_version != GCDA_FORMAT_VERSION {
+            return Err(DataError::json(
+                &path,
+                format!(
+                    "field 'format_version' is {}, this gcda reads version {GCDA_FORMAT_VERSION} (a newer gcda wrote it, or the file was edited)",
+                    me.format_version
+                ),
+            ));
+        }
+        if let Some([w, h]) = me.raw_size
+            && (w == 0 || h == 0 || w > 16_384 || h > 16_384)
+        {
+            return Err(DataError::json(
+                &path,
+                format!(
+                    "field 'raw_size' is {w}x{h} (expected a camera resolution of 1 to 16384 px per side)"
+                ),
+            ));
+        }
         Ok(Some(me))
     }
 

@@ -371,6 +371,12 @@ impl Dataset {
     /// Opens and structurally validates the dataset at `root`.
     pub fn open(root: impl AsRef<Path>) -> Result<Self> {
         let root = root.as_ref().to_path_buf();
+        if root.exists() && !root.is_dir() {
+            return Err(DataError::Conflict {
+                path: root,
+                detail: "a file, not a dataset directory".into(),
+            });
+        }
         if !root.is_dir() {
             let (_, old) = crate::fsutil::leftovers(&root).unwrap_or_default();
             if let Some(prev) = old.first() {
@@ -539,6 +545,26 @@ impl Dataset {
                     expect_from
                 ),
             ));
+        }
+        // LeRobot's splits are episode ranges `start:end` (end exclusive) within the dataset.
+        for (name, range) in &info.splits {
+            let bounds = range.as_str().and_then(|r| {
+                let (a, b) = r.split_once(':')?;
+                Some((a.trim().parse::<u64>().ok()?, b.trim().parse::<u64>().ok()?))
+            });
+            match bounds {
+                Some((a, b)) if a <= b && b <= info.total_episodes => {}
+                _ => {
+                    return Err(DataError::schema(
+                        &info_path,
+                        "splits",
+                        format!(
+                            "split '{name}' is {range}: expected \"start:end\", episode indices with start <= end <= total_episodes ({})",
+                            info.total_episodes
+                        ),
+                    ));
+                }
+            }
         }
 
         let data_files = list_parquet(&root, col::DATA_DIR)?;
@@ -818,6 +844,8 @@ impl Dataset {
                             ),
                         });
                     }
+                    let file = self.root().join(&info.data_file);
+                    rec.check_values(&file, self.gcda_meta().and_then(|g| g.raw_size))?;
                     rec.to_frame(self.root())
                 })
             })

@@ -85,6 +85,61 @@ impl Record {
         }
     }
 
+    /// Refuses GC-DA values that are finite but cannot be what they claim (the checks that
+    /// `gcda dataset validate` and every reader of typed episodes share; `file` is named in the
+    /// error): a gaze outside the `raw_size` image it is expressed in (when the dataset records
+    /// it), a state whose cosine/sine pairs are off the unit circle by more than 1 %, or a
+    /// gripper outside [0, 1]. Columns that are absent are not checked.
+    pub fn check_values(&self, file: &Path, raw_size: Option<[u32; 2]>) -> Result<()> {
+        let err = |field: &str, detail: String| DataError::value(file, field, self.index, detail);
+        if let (Some(g), Some([w, h])) = (self.f32s(col::GAZE), raw_size)
+            && let Some(k) = g
+                .iter()
+                .enumerate()
+                .position(|(k, v)| !(0.0..=[w, h][k % 2] as f32).contains(v))
+        {
+            return Err(err(
+                col::GAZE,
+                format!(
+                    "value {k} is {} px, outside the {w}x{h} raw image the gaze is expressed in (meta/gcda.json raw_size)",
+                    g[k]
+                ),
+            ));
+        }
+        if let Some(st) = self.f32s(col::STATE)
+            && st.len() == BimanualState::DIM
+        {
+            for arm in 0..2 {
+                let a = &st[arm * 10..arm * 10 + 10];
+                for pair in 0..3 {
+                    let (c, s) = (a[3 + 2 * pair], a[4 + 2 * pair]);
+                    let norm = (c * c + s * s).sqrt();
+                    if !(0.99..=1.01).contains(&norm) {
+                        return Err(err(
+                            col::STATE,
+                            format!(
+                                "value {} and {}: a cosine/sine pair of norm {norm} (expected 1)",
+                                arm * 10 + 3 + 2 * pair,
+                                arm * 10 + 4 + 2 * pair
+                            ),
+                        ));
+                    }
+                }
+                if !(0.0..=1.0).contains(&a[9]) {
+                    return Err(err(
+                        col::STATE,
+                        format!(
+                            "value {}: gripper {} outside [0, 1] (0 open, 1 closed)",
+                            arm * 10 + 9,
+                            a[9]
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Converts to a typed GC-DA [`Frame`]. `root` names the dataset in errors. Required columns:
     /// both images, state (20), action (14), gaze (4), force/torque (6). Optional: fovea (both or
     /// none), `action_type` (unlabelled when absent).

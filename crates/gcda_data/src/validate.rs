@@ -3,9 +3,10 @@
 
 use crate::columns as col;
 use crate::error::{DataError, Result};
-use crate::meta::Dtype;
+use crate::meta::{Dtype, FeatureSpec};
 use crate::reader::Dataset;
 use crate::sampler::{Order, Sampler, SamplerConfig};
+use crate::stats::FeatureStats;
 use gcda_types::{ActionTypeLabel, SubtaskId};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -108,6 +109,7 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
             ..Default::default()
         },
     )?;
+    let (gcda, raw_size) = (ds.gcda_meta().is_some(), ds.gcda_meta().and_then(|g| g.raw_size));
     let mut last_ts: Option<(u64, f64)> = None;
     let has_subtasks = !ds.subtasks().is_empty();
     for r in sampler {
@@ -151,6 +153,11 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
                 ));
             }
         }
+        // GC-DA's value ranges hold for GC-DA datasets; a foreign dataset's 20-d state may be
+        // anything (`gcda_compat` lists what it lacks).
+        if gcda {
+            r.check_values(&file(), raw_size)?;
+        }
         if has_subtasks
             && let Some(s) = r.i64(col::SUBTASK_INDEX)
             && (s < 0 || s as usize >= ds.subtasks().len())
@@ -187,6 +194,9 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
                 if f.dtype == Dtype::String {
                     continue;
                 }
+                if let Some(st) = s.get(name) {
+                    check_feature_stats(&ds.root().join(col::STATS_PATH), name, f, st)?;
+                }
                 match s.get(name) {
                     None => warnings.push(format!("{}: no stats for '{name}'", col::STATS_PATH)),
                     Some(st) if st.count != ds.len() => warnings.push(format!(
@@ -209,6 +219,44 @@ pub fn validate(root: impl AsRef<Path>) -> Result<ValidationReport> {
         warnings,
         gcda_issues: gcda_compat(&ds).issues,
     })
+}
+
+/// Refuses stats that LeRobot would normalise `name` with wrongly: entries of another length
+/// than the feature's (3 per image channel), a negative or non-finite spread, a mean outside
+/// [min, max].
+fn check_feature_stats(path: &Path, name: &str, f: &FeatureSpec, st: &FeatureStats) -> Result<()> {
+    let want = if matches!(f.dtype, Dtype::Image | Dtype::Video) {
+        3
+    } else {
+        f.shape.iter().product::<usize>().max(1)
+    };
+    let bad = |detail: String| Err(DataError::schema(path, name, detail));
+    for (key, v) in [
+        ("min", &st.min),
+        ("max", &st.max),
+        ("mean", &st.mean),
+        ("std", &st.std),
+    ] {
+        if v.len() != want {
+            return bad(format!("'{key}' has {} entries, the feature {want}", v.len()));
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return bad(format!("'{key}' holds {x} (expected finite numbers)"));
+        }
+    }
+    if let Some(x) = st.std.iter().find(|x| **x < 0.0) {
+        return bad(format!("'std' holds {x} (a standard deviation is at least 0)"));
+    }
+    for k in 0..want {
+        let tol = 1e-6 * (1.0 + st.min[k].abs().max(st.max[k].abs()));
+        if !(st.min[k] - tol <= st.mean[k] && st.mean[k] <= st.max[k] + tol) {
+            return bad(format!(
+                "entry {k}: mean {} outside [min {}, max {}]",
+                st.mean[k], st.min[k], st.max[k]
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What a dataset lacks, or has differently, for GC-DA training.

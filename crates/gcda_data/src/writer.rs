@@ -444,6 +444,14 @@ impl DatasetWriter {
         self.total_episodes + self.pending.len() as u64
     }
 
+    /// Stops as a killed process would (tests of what a kill leaves): the buffered episodes are
+    /// lost, the lock is released as the system releases it, its file stays behind.
+    #[doc(hidden)]
+    pub fn abandon(self) {
+        let Self { _lock, .. } = self;
+        _lock.abandon();
+    }
+
     /// Sets the failure injection of the next commit (tests).
     #[doc(hidden)]
     pub fn set_fail_point(&mut self, p: Option<FailPoint>) {

@@ -90,19 +90,20 @@ fn killed_writer_keeps_committed_episodes_and_resumes() {
         w.append_episode(e).unwrap();
     }
     assert_eq!(w.committed_episodes(), 2);
-    std::mem::forget(w); // no Drop, no finish: like a SIGKILL (the lock file stays behind)
+    // A second writer is refused while the first one runs...
+    assert!(matches!(
+        DatasetWriter::open_append(&root, opts.clone()),
+        Err(DataError::Conflict { .. })
+    ));
+    w.abandon(); // no finish: like a SIGKILL (the lock file stays behind, unlocked)
     // A stale staging dir, as a kill during a commit would leave.
     std::fs::create_dir_all(tmp.path().join(".ds.gcda-staging-999-0-0/data")).unwrap();
 
     let lock = tmp.path().join(".ds.gcda-lock");
     assert!(lock.exists());
-    // The lock holder (this very process) is alive, so a second writer is refused...
-    assert!(matches!(
-        DatasetWriter::open_append(&root, opts.clone()),
-        Err(DataError::Conflict { .. })
-    ));
-    // ...until the lock is stale (a dead pid).
-    std::fs::write(&lock, "4000000").unwrap();
+    // ...and once it is gone the next one takes over, whatever pid the lock file names: here a
+    // running one (pid 1), as after a pid is reused.
+    std::fs::write(&lock, "1").unwrap();
     let ds = Dataset::open(&root).unwrap();
     assert_eq!(ds.num_episodes(), 2);
     let mut w = DatasetWriter::create_or_append(&root, small_config(), opts.clone()).unwrap();

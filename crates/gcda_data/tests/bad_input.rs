@@ -272,25 +272,7 @@ fn a_frame_of_another_subtask_inside_an_episode_is_named() {
 #[test]
 fn nan_values_are_named_with_file_field_and_index() {
     let (_t, root) = copy(true);
-    let p = root.join(data0());
-    rewrite_parquet(&p, |b| {
-        let a = b
-            .column_by_name(col::GAZE)
-            .unwrap()
-            .as_any()
-            .downcast_ref::<FixedSizeListArray>()
-            .unwrap()
-            .clone();
-        let vals = a.values().as_any().downcast_ref::<Float32Array>().unwrap();
-        let mut v: Vec<f32> = vals.values().to_vec();
-        v[4 * 3 + 1] = f32::NAN; // row 3, entry 1
-        let field = match a.data_type() {
-            arrow_schema::DataType::FixedSizeList(f, _) => f.clone(),
-            _ => unreachable!(),
-        };
-        let na = FixedSizeListArray::try_new(field, 4, Arc::new(Float32Array::from(v)), None).unwrap();
-        replace_column(b, col::GAZE, Arc::new(na))
-    });
+    rewrite_floats(&root.join(data0()), col::GAZE, |v| v[4 * 3 + 1] = f32::NAN); // row 3, entry 1
     let ds = Dataset::open(&root).unwrap();
     let e = ds.record(3).unwrap_err();
     let s = e.to_string();
@@ -549,4 +531,92 @@ fn a_corrupt_page_header_ends_in_an_error_not_a_hang() {
     let e = validate(&root).unwrap_err().to_string();
     assert!(e.contains(data0()), "{e}");
     drop(t);
+}
+
+/// `path`'s float vector column `name` with `f` applied to its flat values.
+fn rewrite_floats(path: &Path, name: &str, f: impl FnOnce(&mut Vec<f32>)) {
+    rewrite_parquet(path, |b| {
+        let a = b
+            .column_by_name(name)
+            .unwrap()
+            .as_any()
+            .downcast_ref::<FixedSizeListArray>()
+            .unwrap()
+            .clone();
+        let vals = a.values().as_any().downcast_ref::<Float32Array>().unwrap();
+        let mut v: Vec<f32> = vals.values().to_vec();
+        f(&mut v);
+        let (field, dim) = match a.data_type() {
+            arrow_schema::DataType::FixedSizeList(f, d) => (f.clone(), *d),
+            _ => unreachable!(),
+        };
+        let na = FixedSizeListArray::try_new(field, dim, Arc::new(Float32Array::from(v)), None).unwrap();
+        replace_column(b, name, Arc::new(na))
+    });
+}
+
+/// Finite values that cannot be what they claim are refused by every typed reader: a gaze
+/// outside the raw image, a state off the unit circle, a gripper beyond closed.
+#[test]
+fn values_out_of_their_range_are_named() {
+    type Edit = fn(&mut Vec<f32>);
+    let cases: [(&str, Edit, &str); 3] = [
+        (col::GAZE, |v| v[4 * 2] = 1e9, "outside the"),
+        (col::STATE, |v| v[20 * 2 + 3] = 5.0, "cosine/sine pair"),
+        (col::STATE, |v| v[20 * 2 + 9] = 3.0, "gripper 3 outside [0, 1]"),
+    ];
+    for (name, edit, want) in cases {
+        // Data files are covered by checksums only in `validate`: `read_episode` meets the value.
+        let (_t, root) = copy(false);
+        rewrite_floats(&root.join(data0()), name, edit);
+        let ds = Dataset::open(&root).unwrap();
+        let e = ds.read_episode(0).unwrap_err();
+        assert!(matches!(e, DataError::Value { index: 2, .. }), "{name}: {e:?}");
+        let s = e.to_string();
+        assert!(s.contains(name) && s.contains(want), "{s}");
+    }
+}
+
+/// A format version this gcda does not read, a split beyond the episodes and stats that do not
+/// fit their feature are refused naming the file and field.
+#[test]
+fn metadata_out_of_range_is_named() {
+    // format_version 99, with the self checksum recomputed (as a newer writer would leave it).
+    let (_t, root) = copy(false);
+    let path = root.join(col::GCDA_META_PATH);
+    let mut meta: gcda_data::GcdaMeta = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    meta.format_version = 99;
+    meta.self_sha256 = None;
+    meta.self_sha256 = Some(meta.content_sha256(&path).unwrap());
+    std::fs::write(&path, serde_json::to_vec_pretty(&meta).unwrap()).unwrap();
+    let e = Dataset::open(&root).unwrap_err().to_string();
+    assert!(e.contains("format_version") && e.contains("99"), "{e}");
+
+    let edit_json = |root: &Path, rel: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        let p = root.join(rel);
+        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    };
+    let (_t, root) = copy(true);
+    edit_json(&root, col::INFO_PATH, &|v| v["splits"]["train"] = "0:99".into());
+    let e = Dataset::open(&root).unwrap_err().to_string();
+    assert!(e.contains("splits") && e.contains("0:99"), "{e}");
+
+    let (_t, root) = copy(true);
+    edit_json(&root, col::STATS_PATH, &|v| {
+        v[col::STATE]["mean"] = serde_json::json!([0.0, 0.0, 0.0]);
+    });
+    let e = err_of(&root);
+    assert!(
+        e.contains(col::STATE) && e.contains("'mean' has 3 entries"),
+        "{e}"
+    );
+
+    let (_t, root) = copy(true);
+    edit_json(&root, col::STATS_PATH, &|v| {
+        v[col::ACTION]["std"][0] = (-1.0).into()
+    });
+    let e = err_of(&root);
+    assert!(e.contains(col::ACTION) && e.contains("at least 0"), "{e}");
 }

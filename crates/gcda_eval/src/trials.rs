@@ -228,6 +228,20 @@ pub fn closed_loop_trials(
         ),
         None => None,
     };
+    // Scenes the recording already holds (a rerun after a kill, or the same command twice): a
+    // trial of one of them is run and scored but not recorded a second time.
+    let recorded_seeds: std::collections::BTreeSet<u64> = match (record, &writer) {
+        (Some(dir), Some(w)) if w.committed_episodes() > 0 => gcda_data::Dataset::open(dir)
+            .map_err(|source| EvalError::Data {
+                what: format!("reading the episodes already recorded in {}", dir.display()),
+                source,
+            })?
+            .episodes()
+            .iter()
+            .filter_map(|e| e.gcda.as_ref()?.seed)
+            .collect(),
+        _ => Default::default(),
+    };
     if let Some(dir) = trace {
         std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, "creating the trace directory", e))?;
     }
@@ -315,7 +329,11 @@ pub fn closed_loop_trials(
             .map(|t| t.loop_events.len() + t.report.as_ref().map_or(0, |r| r.safety_events.len()))
             .sum();
         let log = robot.log.take().unwrap_or_default();
-        if let Some(writer) = writer.as_mut() {
+        if writer.is_some() && recorded_seeds.contains(&s) {
+            tracing::warn!(
+                "trial {i} (scene seed {s}) is already in the recording: run and scored, not recorded again"
+            );
+        } else if let Some(writer) = writer.as_mut() {
             // The state after the last command: the goal frame of the last subtask.
             let after = sim.borrow_mut().observe().ok();
             for ep in rollout_episodes(task, &preset, s, &log, &run.ticks, after.as_ref()) {

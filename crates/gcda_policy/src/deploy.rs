@@ -67,8 +67,14 @@ fn load_net(
     let weights = best_weights(run, name);
     if !weights.is_file() {
         let dir = weights.parent().unwrap_or(run);
-        let why = if dir.is_dir() {
-            format!("network `{name}` has no best checkpoint: its training has not finished an epoch")
+        let why = if weights.is_dir() {
+            format!("network `{name}`'s best checkpoint is a folder, expected a safetensors file")
+        } else if let (Ok(_), Err(e)) = (weights.symlink_metadata(), weights.metadata()) {
+            format!("network `{name}`'s best checkpoint is a link that cannot be followed: {e}")
+        } else if dir.is_dir() {
+            format!(
+                "network `{name}` has no best checkpoint: its training has not finished an epoch, or it diverged in its first (train it again)"
+            )
         } else {
             format!(
                 "policy.json lists network `{name}`, but its folder {} is missing",
@@ -274,8 +280,21 @@ impl TrainedPolicy {
                 ),
             )
         };
-        if p.gaze.is_none() {
+        let Some(gaze) = &p.gaze else {
             return Err(missing("gaze"));
+        };
+        // The gaze enters the networks as pixels over half the raw image (mean = std = half
+        // its size, what training writes): any other statistics move every gaze input.
+        let [w, h] = gaze.raw_wh.map(|v| v as f32 / 2.0);
+        let half = [w, h, w, h];
+        if p.norms.gaze.mean != half || p.norms.gaze.std != half {
+            return Err(load_err(
+                &norms_path,
+                format!(
+                    "gaze: mean {:?} and std {:?}, expected both {half:?} (half the gaze predictor's {}x{} raw image)",
+                    p.norms.gaze.mean, p.norms.gaze.std, gaze.raw_wh[0], gaze.raw_wh[1]
+                ),
+            ));
         }
         if spec.has_global() && p.global.is_none() {
             return Err(missing("global-action"));
@@ -365,13 +384,10 @@ impl TrainedPolicy {
         preset: crate::method::Preset,
         device: &Device,
     ) -> Result<Self, crate::PolicyError> {
-        use crate::method::{LocalNetConfig, NetworkPlan, Preset};
+        use crate::method::{LocalNetConfig, NetworkPlan};
         let plan = NetworkPlan::new(subtask, method, preset, subtask.spec().uses_force_torque);
-        let vision = match preset {
-            Preset::Paper => gcda_types::VisionPreset::PAPER,
-            Preset::Sim | Preset::Tiny => gcda_types::VisionPreset::SIM,
-        };
-        let (w, h) = (vision.raw.width as f32, vision.raw.height as f32);
+        // The gaze statistics are half the gaze predictor's raw image, as training writes them.
+        let [w, h] = plan.gaze.raw_wh.map(|v| v as f32);
         let id = Normalizer::identity;
         let norms = Normalizers {
             state: id(20),
@@ -807,7 +823,13 @@ mod tests {
             action: id(14),
             relative_goal: id(STATE_DIM),
             force_torque: id(6),
-            gaze: id(4),
+            // Half the sim raw image (512x288), as training writes it.
+            gaze: Normalizer::from_stats(
+                vec![256.0, 144.0, 256.0, 144.0],
+                vec![256.0, 144.0, 256.0, 144.0],
+                1e-3,
+            )
+            .unwrap(),
             trajectory: None,
             gripper_action: Default::default(),
         };
@@ -910,7 +932,7 @@ mod tests {
         let base = tmp.path().join("base");
         write_run(&base);
         type Edit = fn(&mut serde_json::Value);
-        let cases: [(&str, Edit, &str); 5] = [
+        let cases: [(&str, Edit, &str); 6] = [
             (
                 "state",
                 |v| drop(v["state"]["mean"].as_array_mut().unwrap().pop()),
@@ -932,6 +954,11 @@ mod tests {
                 "std[3] is -1",
             ),
             ("zero", |v| v["gaze"]["std"][0] = 0.0.into(), "std[0] is 0"),
+            (
+                "gaze-mean",
+                |v| v["gaze"]["mean"] = serde_json::json!([0.0, 0.0, 0.0, 0.0]),
+                "half the gaze predictor's 512x288 raw image",
+            ),
             (
                 "goal",
                 |v| v["goal"] = serde_json::json!({"mean": vec![0.0; 19], "std": vec![1.0; 19]}),

@@ -591,6 +591,19 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ));
         }
     }
+    if opts.goal_statistics != GoalStatistics::default() {
+        let gc = opts.method.switches().global_goal_conditioned;
+        if !(gc && opts.trains(NetworkKind::Global)) {
+            return Err(config_error(
+                "goal_statistics",
+                format!(
+                    "no goal-conditioned global-action network is trained here (`{}` with method `{}`): only it predicts the goal these statistics normalise",
+                    opts.subtask.name(),
+                    opts.method.name()
+                ),
+            ));
+        }
+    }
     if opts.local_force_torque {
         let reactive = opts.method.switches().local_kind == ActionKind::Reactive;
         if !(spec.has_local() && reactive && opts.trains(NetworkKind::Local)) {
@@ -606,6 +619,14 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
     }
     if !opts.resume {
         RunDir::check_new(&opts.out)?;
+    } else if !opts.out.join("manifest.json").is_file() {
+        return Err(config_error(
+            "resume",
+            format!(
+                "{} holds no run to resume (no manifest.json): train without --resume to start one there",
+                opts.out.display()
+            ),
+        ));
     }
     Ok(())
 }

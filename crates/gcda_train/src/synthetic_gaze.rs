@@ -292,8 +292,42 @@ fn rows(gaze_px: &[f32]) -> Vec<[f32; 4]> {
         .collect()
 }
 
+/// Most distractor blobs an image may hold: a handful already covers the paper's clutter
+/// (at most 7 objects), and drawing each costs a pass over the image.
+pub const MAX_DISTRACTORS: usize = 16;
+
+impl SyntheticGazeConfig {
+    /// Refuses a configuration that cannot mean anything: a translation of half the image or
+    /// more (what `gcda train --gaze-shift-px` refuses too) or more distractors than
+    /// [`MAX_DISTRACTORS`].
+    pub fn validate(&self) -> Result<()> {
+        let wh = self.net.image_wh;
+        let half = wh[0].min(wh[1]) / 2;
+        if self.train_shift_px as usize >= half {
+            return Err(TrainError::Config {
+                field: "synthetic gaze train_shift_px (--gaze-shift-px)",
+                message: format!(
+                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
+                    self.train_shift_px, wh[0], wh[1]
+                ),
+            });
+        }
+        if self.distractors > MAX_DISTRACTORS {
+            return Err(TrainError::Config {
+                field: "synthetic gaze distractors (--distractors)",
+                message: format!(
+                    "{} distractor blobs (expected at most {MAX_DISTRACTORS})",
+                    self.distractors
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Trains the gaze predictor on synthetic blobs and evaluates it every `eval_every` steps.
 pub fn run(cfg: &SyntheticGazeConfig, bar: &ProgressBar) -> Result<SyntheticGazeReport> {
+    cfg.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let val = generate(
         cfg,

@@ -207,7 +207,8 @@ fn clear_errors() {
         matches!(e, TrainError::Invalid { ref field, .. } if field.starts_with("config.schedule.")),
         "{e}"
     );
-    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    // (The goal statistics matter only where the global network is trained.)
+    let mut o = options(&out, &[NetworkKind::Gaze, NetworkKind::Global], 1);
     o.resume = true;
     o.goal_statistics = gcda_train::GoalStatistics::AllFrames;
     let e = train(&o).unwrap_err();

@@ -110,6 +110,12 @@ pub struct GazeSyntheticArgs {
 
 /// Runs `gcda bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    // A table file that cannot be written is refused before the benchmark runs, not after.
+    if let BenchCommand::Train { out: Some(out), .. } | BenchCommand::Control { out: Some(out), .. } =
+        &args.command
+    {
+        super::check_output_path("--out", out, super::OutputKind::File)?;
+    }
     match &args.command {
         BenchCommand::Train {
             preset,
@@ -144,8 +150,6 @@ fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
     );
     use gcda_train::synthetic_gaze::{SyntheticGazeConfig, SyntheticGazeReport, plot, run};
     anyhow::ensure!(steps > 0, "--steps must be at least 1");
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut runs: Vec<(&str, SyntheticGazeReport)> = vec![];
     let variants: &[(&str, bool)] = if compare_pixels {
         &[("whitened gaze", true), ("pixel gaze", false)]
     } else {
@@ -159,20 +163,33 @@ fn gaze_synthetic(args: &GazeSyntheticArgs) -> anyhow::Result<ExitCode> {
     let mut base = base;
     base.net.encoder.initial_temperature = initial_temperature;
     base.net.keypoint_loss_weight = keypoint_loss;
-    for (name, whiten) in variants {
-        let cfg = SyntheticGazeConfig {
-            distractors,
-            spread_px,
-            train_shift_px: gaze_shift_px,
-            whiten: *whiten,
-            learning_rate: lr,
-            seed,
-            eval_every: 250.min(steps),
-            ..base.clone()
-        };
+    let configs: Vec<(&str, SyntheticGazeConfig)> = variants
+        .iter()
+        .map(|(name, whiten)| {
+            let cfg = SyntheticGazeConfig {
+                distractors,
+                spread_px,
+                train_shift_px: gaze_shift_px,
+                whiten: *whiten,
+                learning_rate: lr,
+                seed,
+                eval_every: 250.min(steps),
+                ..base.clone()
+            };
+            (*name, cfg)
+        })
+        .collect();
+    // Refuse a meaningless --gaze-shift-px or --distractors before anything is written.
+    for (_, cfg) in &configs {
+        cfg.validate().context("gcda bench gaze-synthetic")?;
+    }
+    super::check_output_not_in_dataset("--out", out)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut runs: Vec<(&str, SyntheticGazeReport)> = vec![];
+    for (name, cfg) in &configs {
         let bar = gcda_train::fit::progress_bar(true);
         bar.set_prefix(name.to_string());
-        let report = run(&cfg, &bar)?;
+        let report = run(cfg, &bar)?;
         bar.finish();
         runs.push((name, report));
     }

@@ -32,8 +32,8 @@ pub struct ConsecutiveArgs {
     /// left camera (half size) at the end of every subtask (`trial_NNN.png`, five per row) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trials to draw pictures of (with `--out`).
-    #[arg(long, default_value_t = 1)]
+    /// Trials to draw pictures of (needs `--out`; 0: none).
+    #[arg(long, default_value_t = 1, requires = "out")]
     pub pictures: usize,
     /// Backdrop, object and gripper.
     #[command(flatten)]
@@ -65,6 +65,7 @@ pub fn run(args: &ConsecutiveArgs) -> anyhow::Result<ExitCode> {
     args.scene.check(gcda_types::TaskId::Banana)?;
     args.scene.apply(&mut cfg);
     if let Some(dir) = &args.out {
+        super::check_output_not_in_dataset("--out", dir)?;
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let bar = ProgressBar::new(args.episodes as u64);

@@ -143,6 +143,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<ExitCode> {
                 max_frames: *max_frames,
                 ..Default::default()
             };
+            super::check_output_not_in_dataset("--out", out)?;
             let sheet = gcda_data::view(path, *episode, &opts)?;
             std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
             let file = out.join(format!("episode_{episode:06}.png"));

@@ -75,8 +75,8 @@ pub struct AblationArgs {
     /// Camera preset of the simulator (and of the networks trained for missing cells).
     #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
     pub preset: PresetArg,
-    /// Give up on a subtask after this many ticks (5 Hz; at least 1).
-    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::parse_count)]
+    /// Give up on a subtask after this many ticks (5 Hz; 1 to 100,000).
+    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::count_at_most(super::MAX_STEPS_LIMIT))]
     pub max_steps: usize,
     /// End a subtask as soon as the simulator's scorer counts it a success, as the paper's
     /// operator ended each trial once it had succeeded: the same detector for every method, so

@@ -27,12 +27,35 @@ pub fn parse_count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// Value parser of a count with an upper bound (`--max-steps`, `--atc-frames`): a whole number
+/// from 1 to `max`, so that a typo of a few digits is refused and not run for days.
+pub fn count_at_most(max: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s| match parse_count(s)? {
+        n if n <= max => Ok(n),
+        n => Err(format!("{n} is more than {max}")),
+    }
+}
+
+/// The most ticks a subtask may be given (`--max-steps`): 100,000 ticks are 5.5 hours at 5 Hz,
+/// where the paper's longest subtask takes about a minute.
+pub const MAX_STEPS_LIMIT: usize = 100_000;
+
+/// A number as an error message shows it: in scientific notation when very large or small
+/// (`1e300`, not its 301 digits).
+pub fn shown(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Value parser of a factor or rate that means nothing at 0 or below (`--lr-scale`, `--lr`): a
 /// finite number above 0.
 pub fn parse_positive(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not a finite number above 0")),
+        Ok(v) => Err(format!("{} is not a finite number above 0", shown(v))),
         Err(e) => Err(format!("not a number: {e}")),
     }
 }
@@ -47,7 +70,10 @@ pub fn parse_positive_f32(s: &str) -> Result<f32, String> {
 pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not a finite number of at least 0")),
+        Ok(v) => Err(format!(
+            "{} is not a finite number of at least 0",
+            shown(v.into())
+        )),
         Err(e) => Err(format!("not a number: {e}")),
     }
 }
@@ -56,7 +82,7 @@ pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
 pub fn parse_probability(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
         Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{v} is not a probability in [0, 1]")),
+        Ok(v) => Err(format!("{} is not a probability in [0, 1]", shown(v.into()))),
         Err(e) => Err(format!("not a number: {e}")),
     }
 }
@@ -88,6 +114,60 @@ fn resolved(path: &Path) -> PathBuf {
     let mut out = existing.canonicalize().unwrap_or_else(|_| existing.to_path_buf());
     out.extend(rest.iter().rev());
     out
+}
+
+/// Refuses, before any work, an output path that cannot be written where the work ends:
+/// `file` (a file to write, e.g. `--json`) that is a folder or whose parent is a file, or `dir`
+/// (a folder to write into, e.g. `--trace`) that is a file. Nothing is created.
+pub fn check_output_path(option: &str, path: &Path, kind: OutputKind) -> anyhow::Result<()> {
+    let abs = resolved(path);
+    match kind {
+        OutputKind::File if abs.is_dir() => {
+            anyhow::bail!("{option} {}: a folder, expected a file to write", path.display())
+        }
+        OutputKind::Dir if abs.exists() && !abs.is_dir() => {
+            anyhow::bail!(
+                "{option} {}: a file, expected a folder to write into",
+                path.display()
+            )
+        }
+        _ => {}
+    }
+    if let Some(file) = abs.ancestors().skip(1).find(|a| a.exists() && !a.is_dir()) {
+        anyhow::bail!(
+            "{option} {}: {} is a file, not a folder",
+            path.display(),
+            file.display()
+        );
+    }
+    Ok(())
+}
+
+/// What an output option names ([`check_output_path`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputKind {
+    /// A file to write.
+    File,
+    /// A folder to write into.
+    Dir,
+}
+
+/// Refuses an output folder (`option`'s value `out`) that is, or lies inside, a dataset (a folder
+/// with `meta/info.json`): pictures and reports written there would become files of the
+/// dataset that no checksum covers.
+pub fn check_output_not_in_dataset(option: &str, out: &Path) -> anyhow::Result<()> {
+    let out_abs = resolved(out);
+    if let Some(ds) = out_abs
+        .ancestors()
+        .find(|d| d.join("meta").join("info.json").is_file())
+    {
+        anyhow::bail!(
+            "{option} {}: inside the dataset {}; write the output elsewhere",
+            out.display(),
+            ds.display()
+        );
+    }
+    Ok(())
 }
 
 /// Refuses an output path (`option`'s value `out`) that is, or lies inside, one of the directories

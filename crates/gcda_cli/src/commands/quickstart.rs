@@ -172,6 +172,8 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
     let n_trials = args.trials();
     let data = args.out.join("data");
     let pictures = args.out.join("pictures");
+    // Before anything is written: a dataset given as --out would gain a pictures/ folder.
+    super::check_output_not_in_dataset("--out", &args.out)?;
     std::fs::create_dir_all(&pictures).with_context(|| format!("creating {}", pictures.display()))?;
 
     println!(

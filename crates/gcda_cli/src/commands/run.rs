@@ -55,8 +55,8 @@ pub struct RunArgs {
     /// the `rerun` feature (`cargo build --release -p gcda_cli --features rerun`).
     #[arg(long)]
     pub rrd: Option<PathBuf>,
-    /// Give up on a subtask after this many ticks (5 Hz; at least 1).
-    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::parse_count)]
+    /// Give up on a subtask after this many ticks (5 Hz; 1 to 100,000).
+    #[arg(long, default_value_t = ControllerConfig::for_preset(VisionPreset::SIM).max_steps, value_parser = super::count_at_most(super::MAX_STEPS_LIMIT))]
     pub max_steps: usize,
     /// Diagnostic: replace the gaze predictor by the simulator's eye tracker fixating the task's
     /// target (where the subtask's operator looks: the coin, the grasp point, the neck, the
@@ -93,8 +93,9 @@ pub struct ControllerArgs {
     #[arg(long, value_parser = parse_close_at, allow_negative_numbers = true)]
     pub close_at: Option<f32>,
     /// Consecutive ATC outputs that switch global <-> local (`gcda_runtime::ActionTypeLatch`).
-    /// Default 1: the first differing output switches and latches (the paper).
-    #[arg(long, default_value_t = 1, value_parser = super::parse_count)]
+    /// Default 1: the first differing output switches and latches (the paper); at most 100
+    /// (20 s of ticks, longer than any subtask's reactive phase).
+    #[arg(long, default_value_t = 1, value_parser = super::count_at_most(100))]
     pub atc_frames: usize,
 }
 
@@ -103,7 +104,10 @@ fn parse_close_at(s: &str) -> Result<f32, String> {
     if v > 0.0 && v <= 1.0 {
         Ok(v)
     } else {
-        Err(format!("{v}: must lie in (0, 1] (0 open, 1 closed)"))
+        Err(format!(
+            "{}: must lie in (0, 1] (0 open, 1 closed)",
+            super::shown(v.into())
+        ))
     }
 }
 
@@ -250,16 +254,21 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         super::rrd::check_available(path)?;
     }
     // Where the results go is checked before the trials run, not after.
-    for (option, out) in [
-        ("--json", &args.json),
-        ("--trace", &args.trace),
-        ("--record", &args.record),
-        ("--rrd", &args.rrd),
+    use super::OutputKind::{Dir, File};
+    for (option, out, kind) in [
+        ("--json", &args.json, File),
+        ("--trace", &args.trace, Dir),
+        ("--record", &args.record, Dir),
+        ("--rrd", &args.rrd, File),
     ] {
         if let Some(out) = out {
             super::check_output_outside(option, out, "--models", &args.models)?;
+            super::check_output_path(option, out, kind)?;
         }
     }
+    let device = gcda_nn::cpu_device();
+    let mut provider = TrainedProvider::load_for(&args.models, &args.preset.preset(), &device)
+        .context("loading the trained models")?;
     if let Some(dir) = args
         .json
         .as_deref()
@@ -268,9 +277,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     {
         std::fs::create_dir_all(dir).with_context(|| format!("--json: creating {}", dir.display()))?;
     }
-    let device = gcda_nn::cpu_device();
-    let mut provider = TrainedProvider::load_for(&args.models, &args.preset.preset(), &device)
-        .context("loading the trained models")?;
     let trials = closed_loop_trials(
         args.task,
         &mut provider,

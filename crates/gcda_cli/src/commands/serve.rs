@@ -35,7 +35,7 @@ pub struct ServeArgs {
     /// networks, so this bounds the server's memory. Further streams get RESOURCE_EXHAUSTED.
     #[arg(long, default_value_t = DEFAULT_MAX_STREAMS, value_parser = parse_max_streams)]
     pub max_streams: usize,
-    /// End a Control stream that sends no observation for this many seconds (above 0), freeing
+    /// End a Control stream that sends no observation for this many seconds (0.5 to 86400), freeing
     /// its slot: a client that keeps its connection open but sends nothing is not controlling a
     /// robot (the loop sends 5 per second).
     #[arg(long, default_value_t = gcda_server::DEFAULT_STREAM_IDLE_TIMEOUT.as_secs_f64(), value_parser = parse_idle_s, allow_negative_numbers = true)]
@@ -58,8 +58,11 @@ fn parse_max_streams(s: &str) -> Result<usize, String> {
 
 fn parse_idle_s(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 && v <= 86_400.0 => Ok(v),
-        Ok(v) => Err(format!("{v}: must be above 0 and at most 86400 (a day)")),
+        Ok(v) if (0.5..=86_400.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!(
+            "{}: must be at least 0.5 (longer than a 5 Hz tick) and at most 86400 (a day)",
+            super::shown(v)
+        )),
         Err(e) => Err(format!("not a number: {e}")),
     }
 }

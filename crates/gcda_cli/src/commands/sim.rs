@@ -357,6 +357,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             out,
             scene,
         } => {
+            super::check_output_not_in_dataset("--out", out)?;
             for f in render_scene(*task, *subtask, *seed, preset.preset(), scene, out)? {
                 println!("{}", f.display());
             }
@@ -439,6 +440,14 @@ pub fn collect(
     let mut config = DatasetConfig::from_preset(preset, ImageKind::Global, true);
     config.fovea_margin = cfg.fovea_margin;
     config.collection = cfg.collection_settings("gcda sim collect");
+    // Another subtask's or seed's demonstrations are the telling difference: say so before the
+    // writer compares image sizes and margins (a dataset that needs the writer's repair of an
+    // interrupted commit is checked after it).
+    let readable = out.join("meta").join("info.json").is_file()
+        && gcda_data::Dataset::open(out).is_ok_and(|ds| ds.num_episodes() > 0);
+    if readable {
+        check_append(out, task, subtask, seed)?;
+    }
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
@@ -524,6 +533,9 @@ pub fn render_scene(
     scene: &SceneArgs,
     out: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
+    if !task.contains(subtask) {
+        bail!("subtask {subtask} is not part of task {task} (see `gcda tasks --task {task}`)");
+    }
     scene.check(task)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut cfg = CollectConfig::new(preset);

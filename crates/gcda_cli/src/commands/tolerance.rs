@@ -119,6 +119,7 @@ pub fn run(args: &ToleranceArgs) -> anyhow::Result<ExitCode> {
     if let Some(d) = args.yaw_deg.iter().find(|d| d.abs() > 180.0) {
         anyhow::bail!("--yaw-deg {d}: at most 180 degrees either way");
     }
+    super::check_output_not_in_dataset("--out", &args.out)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let bar = ProgressBar::new((subtasks.len() * args.scenes) as u64);
     bar.set_style(
