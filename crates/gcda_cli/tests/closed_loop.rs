@@ -60,6 +60,7 @@ fn trained_models_run_the_same_in_process_and_through_grpc() {
     assert_eq!(names, ["gaze", "atc", "global", "local"]);
     refused_at_the_paper_preset(&run);
     ablation_cells_resume_and_report(tmp.path(), &run);
+    gaze_evaluation_reports(tmp.path(), &run);
 
     // Tiny networks see 128x72 images; the controller crops the sim preset's views for them.
     let device = gcda_nn::cpu_device();
@@ -301,6 +302,63 @@ fn refused_at_the_paper_preset(run: &Path) {
     }
 }
 
+/// Whether a command succeeded, and its stdout then stderr as text.
+fn outcome(o: &std::process::Output) -> (bool, String) {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.success(), text)
+}
+
+/// `gcda eval gaze` at a small size: three conditions (0 and 2 distractors, and the unseen cloths
+/// at 2) on one fresh scene each, written as a table, JSON and a plot; a count the scenes cannot
+/// hold is refused before anything runs.
+fn gaze_evaluation_reports(dir: &Path, run: &Path) {
+    let out = dir.join("gaze-eval");
+    let gcda = |extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
+            .args(["eval", "gaze", "--scenes", "1"])
+            .arg("--models")
+            .arg(run)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        outcome(&o)
+    };
+    let (ok, text) = gcda(&["--distractors", "9"]);
+    assert!(!ok && text.contains("at most 7"), "{text}");
+    assert!(!out.exists());
+    let (ok, text) = gcda(&["--distractors", "0,2", "--backdrop-distractors", "2"]);
+    assert!(ok, "{text}");
+    let conds: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(out.join("gaze.json")).unwrap()).unwrap();
+    let shown: Vec<(u64, &str)> = conds
+        .iter()
+        .map(|c| {
+            (
+                c["distractors"].as_u64().unwrap(),
+                c["backdrop"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(shown, [(0, "known"), (2, "known"), (2, "novel")]);
+    for c in &conds {
+        assert!(c["frames"].as_u64().unwrap() > 0, "{c}");
+        for k in ["error_px", "error_t0_px", "constant_px"] {
+            let v = c[k].as_f64().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{k}: {c}");
+        }
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| 2 | novel | 1 |"), "{report}");
+    let png = std::fs::read(out.join("gaze.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"), "gaze.png is a PNG");
+}
+
 /// `gcda eval ablation` at a small size: one evaluated cell, one cell without a run. A second
 /// invocation with more trials keeps the trials on disk and adds the missing one; other settings
 /// are refused naming the setting; a run of another method in a cell's folder is refused.
@@ -319,12 +377,7 @@ fn ablation_cells_resume_and_report(dir: &Path, run: &Path) {
             .args(extra)
             .output()
             .unwrap();
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        (o.status.success(), text)
+        outcome(&o)
     };
     let (ok, text) = gcda(&["--methods", "gc-da,reactive-nogc", "--trials", "1"]);
     assert!(ok, "{text}");

@@ -8,6 +8,7 @@
 //! path; in the one window between the two renames the live path is missing and the previous
 //! version sits in `.gcda-old-*`: [`recover`] (run by every writer) renames it back.
 
+use crate::digest::sha256_hex;
 use crate::error::{DataError, Result};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -135,7 +136,7 @@ pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<String> {
     let mut f = fs::File::create(path).map_err(|e| DataError::io(path, "create", e))?;
     f.write_all(bytes).map_err(|e| DataError::io(path, "write", e))?;
     f.sync_all().map_err(|e| DataError::io(path, "fsync", e))?;
-    Ok(crate::pq::sha256_hex(bytes))
+    Ok(sha256_hex(bytes))
 }
 
 pub(crate) fn create_dir_all(p: &Path) -> Result<()> {

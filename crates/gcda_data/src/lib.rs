@@ -10,6 +10,7 @@
 
 pub mod api;
 pub mod columns;
+mod digest;
 pub mod error;
 pub mod frame;
 pub mod fsutil;

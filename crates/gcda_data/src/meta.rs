@@ -1,6 +1,7 @@
 //! `meta/info.json` (LeRobot), `meta/gcda.json` (GC-DA) and the feature specs.
 
 use crate::columns;
+use crate::digest::sha256_hex;
 use crate::error::{DataError, Result};
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
@@ -399,6 +400,6 @@ impl GcdaMeta {
         let mut c = self.clone();
         c.self_sha256 = None;
         let bytes = serde_json::to_vec(&c).map_err(|e| DataError::json(path, e))?;
-        Ok(crate::pq::sha256_hex(&bytes))
+        Ok(sha256_hex(&bytes))
     }
 }

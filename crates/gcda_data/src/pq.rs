@@ -1,6 +1,7 @@
 //! Parquet/Arrow plumbing: the data-file schema of a feature set, writing batches with the right
 //! properties, reading small tables, and typed column access with file/field-named errors.
 
+use crate::digest::hex;
 use crate::error::{DataError, Result, guard};
 use crate::meta::{Dtype, FeatureSpec, Features};
 use arrow_array::builder::{BinaryBuilder, StringBuilder};
@@ -197,34 +198,6 @@ pub(crate) fn write_batches(
         .map_err(|e| DataError::io(path, "write", e.into_error()))?;
     file.sync_all().map_err(|e| DataError::io(path, "fsync", e))?;
     Ok(hex(&hw.hasher.finalize()))
-}
-
-/// Lower-case hex of bytes.
-pub(crate) fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
-}
-
-/// SHA-256 (hex) of bytes.
-pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    hex(&sha2::Sha256::digest(bytes))
-}
-
-/// SHA-256 (hex) of a file, streamed.
-pub(crate) fn sha256_file(path: &Path) -> Result<String> {
-    use sha2::Digest;
-    use std::io::Read;
-    let mut f = std::fs::File::open(path).map_err(|e| DataError::io(path, "open", e))?;
-    let mut h = sha2::Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf).map_err(|e| DataError::io(path, "read", e))?;
-        if n == 0 {
-            break;
-        }
-        h.update(&buf[..n]);
-    }
-    Ok(hex(&h.finalize()))
 }
 
 /// Reads a whole (small) parquet file.

@@ -8,6 +8,7 @@
 //! by [`crate::validate()`].
 
 use crate::columns as col;
+use crate::digest;
 use crate::error::{DataError, Result, guard};
 use crate::frame::{Episode, EpisodeMeta};
 use crate::meta::{Dtype, FeatureSpec, GcdaMeta, Info, read_json};
@@ -265,7 +266,7 @@ pub(crate) fn verify_checksums(root: &Path, g: &GcdaMeta, all: bool) -> Result<(
         if !all && rel.starts_with("data/") {
             continue;
         }
-        let found = pq::sha256_file(&p)?;
+        let found = digest::sha256_file(&p)?;
         if found != *want {
             return Err(DataError::Checksum {
                 path: p,

@@ -11,6 +11,7 @@
 //! committed episode.
 
 use crate::columns as col;
+use crate::digest;
 use crate::error::{DataError, Result};
 use crate::frame::{Episode, EpisodeMeta};
 use crate::fsutil::{self, Lock, Staging};
@@ -330,7 +331,7 @@ impl DatasetWriter {
         for rel in &committed {
             let sum = match known.get(rel) {
                 Some(s) => s.clone(),
-                None => pq::sha256_file(&root.join(rel))?,
+                None => digest::sha256_file(&root.join(rel))?,
             };
             checksums.insert(rel.clone(), sum);
         }

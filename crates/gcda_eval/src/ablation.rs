@@ -230,14 +230,7 @@ pub fn plot_png(path: &Path, methods: &[String], subtasks: &[SubtaskId], cells: 
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
         chart.draw_series(ticks).map_err(|e| err(&e))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))?;
+    crate::plot::legend_and_present(path, &root, &mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
 

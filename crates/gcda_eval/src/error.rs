@@ -59,6 +59,22 @@ pub enum EvalError {
         /// The observer's error.
         source: BoxError,
     },
+    /// The simulator could not collect the scenes of an evaluation.
+    #[error("{what}: {source}")]
+    Collect {
+        /// What was being done.
+        what: String,
+        /// The simulator's error.
+        source: gcda_sim::SimError,
+    },
+    /// A policy (network) failed outside a trial.
+    #[error("{what}: {source}")]
+    Policy {
+        /// What was being done.
+        what: String,
+        /// The policy's error.
+        source: gcda_runtime::PolicyError,
+    },
     /// Drawing a plot.
     #[error("{path}: drawing the plot: {message}")]
     Plot {

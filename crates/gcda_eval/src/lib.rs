@@ -8,6 +8,8 @@
 //! - [`store`]: a resumable result file per evaluation cell: every finished trial is on disk, a
 //!   killed evaluation continues where it stopped, and changed settings are refused.
 //! - [`ablation`]: the paper's Table IV as evaluation cells (method x subtask), its report and plot.
+//! - [`gaze`]: the gaze predictor's error against visual distractors and backgrounds (the
+//!   paper's gaze robustness figure), on fresh scenes.
 //! - [`paper`]: the paper's published figures, printed beside ours.
 //! - [`oracle`], [`rollout`], [`trace_plot`]: the `--oracle-gaze` diagnostic, rollouts as dataset
 //!   episodes, and per-trial approach plots.
@@ -18,8 +20,10 @@
 
 pub mod ablation;
 pub mod error;
+pub mod gaze;
 pub mod oracle;
 pub mod paper;
+mod plot;
 pub mod rollout;
 pub mod stats;
 pub mod store;

@@ -6,12 +6,14 @@
 //!
 //! - [`ur5`]: DH forward kinematics and the closed-form inverse, joint limits, `Unreachable`.
 //! - [`world`]: the bench (table, arms driven along IK joint paths, force-capped grippers,
-//!   actuation noise and drift, right-wrist F/T) stepped one 5 Hz tick at a time.
+//!   actuation noise and drift, right-wrist F/T) stepped one 5 Hz tick at a time; [`groups`]:
+//!   the collision groups of the bench, set by the world, the objects and the tasks.
 //! - [`camera`], [`render`]: the stereo pinhole rig and the ray-cast Lambert renderer (global
 //!   image, foveated window, pictures with gaze boxes); [`picture`]: drawing on finished
 //!   images (eyes side by side, tiling, PNG export).
 //! - [`objects`]: coin / memory card, banana with a breakable neck, bowl, distractors, table cloths.
-//! - [`peel`]: the banana's peel strips (chains of segments on breakable joints) and tearing.
+//! - [`peel`]: the banana's peel strips (chains of segments on breakable joints) and tearing;
+//!   [`peel_state`]: the strips' and PeelNeck's neck state and tear checks the objects hold.
 //! - [`gaze`]: the synthetic eye tracker.
 //! - [`tasks`]: per-subtask start states, scripted experts, geometric global/local labels and
 //!   the appendix scoring.
@@ -25,8 +27,10 @@ pub mod camera;
 pub mod collect;
 pub mod error;
 pub mod gaze;
+pub mod groups;
 pub mod objects;
 pub mod peel;
+pub mod peel_state;
 pub mod picture;
 pub mod render;
 pub mod robot;

@@ -13,9 +13,9 @@
 //! ([`Banana::neck_hinge`], [`crate::peel::hinge_neck`]); every other subtask keeps the neck a
 //! collider of the banana body (`neck_hinge` is `None` and nothing below changes for them).
 
-use crate::peel::{NeckHinge, PeelStrip, StripId};
+use crate::groups;
+use crate::peel_state::{NeckHinge, PeelStrip, StripId};
 use crate::render::{Material, Pattern};
-use crate::world::groups;
 use gcda_types::{ArmSide, Bimanual};
 use rand::Rng;
 use rapier3d::prelude::*;

@@ -26,7 +26,7 @@ use std::time::Instant;
 #[derive(Debug, Clone)]
 pub struct FitConfig {
     /// Learning-rate decay (the base rate is the network's `OptimConfig`).
-    pub decay: crate::run::LrDecay,
+    pub decay: LrDecay,
     /// Epochs in total.
     pub epochs: usize,
     /// Run seed (mixed with the network name).
@@ -35,6 +35,32 @@ pub struct FitConfig {
     pub ahead: usize,
     /// Stop (as a kill would) after this many epochs in this invocation; `None` trains to the end.
     pub stop_after: Option<usize>,
+}
+
+/// How the learning rate changes over a network's training.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrDecay {
+    /// The same rate throughout (the paper states no schedule).
+    Constant,
+    /// Cosine from the rate down to `final_fraction` of it at the last step.
+    Cosine {
+        /// The rate at the last step, as a fraction of the first.
+        final_fraction: f64,
+    },
+}
+
+impl LrDecay {
+    /// The multiplier at `step` of `total` steps.
+    pub fn factor(self, step: u64, total: u64) -> f64 {
+        match self {
+            LrDecay::Constant => 1.0,
+            LrDecay::Cosine { final_fraction } => {
+                let x = (step as f64 / total.max(1) as f64).min(1.0);
+                final_fraction + (1.0 - final_fraction) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+        }
+    }
 }
 
 /// What `models/NAME/state.json` holds.

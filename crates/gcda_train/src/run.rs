@@ -20,7 +20,7 @@ use crate::batch::{
 };
 use crate::data::SubtaskData;
 use crate::error::{Result, TrainError, io};
-use crate::fit::{FitConfig, FitEnd, FitState, fit, progress_bar};
+use crate::fit::{FitConfig, FitEnd, FitState, LrDecay, fit, progress_bar};
 use crate::jobs::{ClassifierJob, GazeJob, GlobalJob, Job, LocalJob};
 use crate::metrics::MetricsLog;
 use crate::rundir::{RunDir, RunManifest, dataset_fingerprint, write_atomic};
@@ -128,32 +128,6 @@ pub struct Schedule {
     pub classifier_lr: f64,
     /// Learning-rate decay over each network's run.
     pub decay: LrDecay,
-}
-
-/// How the learning rate changes over a network's training.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LrDecay {
-    /// The same rate throughout (the paper states no schedule).
-    Constant,
-    /// Cosine from the rate down to `final_fraction` of it at the last step.
-    Cosine {
-        /// The rate at the last step, as a fraction of the first.
-        final_fraction: f64,
-    },
-}
-
-impl LrDecay {
-    /// The multiplier at `step` of `total` steps.
-    pub fn factor(self, step: u64, total: u64) -> f64 {
-        match self {
-            LrDecay::Constant => 1.0,
-            LrDecay::Cosine { final_fraction } => {
-                let x = (step as f64 / total.max(1) as f64).min(1.0);
-                final_fraction + (1.0 - final_fraction) * 0.5 * (1.0 + (std::f64::consts::PI * x).cos())
-            }
-        }
-    }
 }
 
 impl Schedule {

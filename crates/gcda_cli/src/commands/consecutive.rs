@@ -4,7 +4,7 @@
 //! Table VI (success rates). The bench's upper bound for `gcda run --task banana`, and the check
 //! that its consecutive start states are physically consistent.
 
-use super::sim::{PresetArg, SceneArgs};
+use super::sim_args::{PresetArg, SceneArgs};
 use anyhow::Context;
 use clap::Args;
 use gcda_sim::CollectConfig;

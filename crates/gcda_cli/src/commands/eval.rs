@@ -8,7 +8,7 @@
 //! and run it again: finished trials and finished trainings are kept.
 
 use super::run::ControllerArgs;
-use super::sim::PresetArg;
+use super::sim_args::PresetArg;
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use gcda_eval::ablation::{Cell, plot_png, report_markdown};
@@ -38,6 +38,42 @@ pub enum EvalCommand {
     /// trials beside the paper's, with success rates and 95 % intervals (report.md,
     /// ablation.png). Resumable.
     Ablation(AblationArgs),
+    /// The gaze predictor's error against visual distractors (0-7) and on unseen table cloths:
+    /// the paper's gaze robustness figure, on fresh scenes of the built-in simulator (report.md,
+    /// gaze.png, gaze.json).
+    Gaze(GazeArgs),
+}
+
+/// Arguments of `gcda eval gaze`.
+#[derive(Debug, Args)]
+pub struct GazeArgs {
+    /// A trained run (`gcda train --out`); its subtask's gaze predictor is evaluated.
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Report folder: `report.md`, `gaze.png`, `gaze.json`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Distractor counts (each a condition on the demonstrations' cloths), comma-separated; at
+    /// most 7 (MoveBowl: 2).
+    #[arg(long, value_delimiter = ',', default_values_t = [0, 1, 3, 5, 7])]
+    pub distractors: Vec<usize>,
+    /// Also compare the demonstrations' cloths with unseen ones at this many distractors (the
+    /// paper: 7).
+    #[arg(long, default_value_t = 7)]
+    pub backdrop_distractors: usize,
+    /// Skip the comparison of table cloths.
+    #[arg(long)]
+    pub no_backdrops: bool,
+    /// Scenes per condition (each a whole expert episode, every frame evaluated).
+    #[arg(long, default_value_t = 20, value_parser = super::parse_count)]
+    pub scenes: usize,
+    /// Seed of the scenes: choose one that no training set used (the training sets of the
+    /// docs use 0-21).
+    #[arg(long, default_value_t = 9000)]
+    pub seed: u64,
+    /// Camera preset (the run's own).
+    #[arg(long, value_enum, default_value_t = PresetArg::Sim)]
+    pub preset: PresetArg,
 }
 
 /// Arguments of `gcda eval ablation`.
@@ -93,7 +129,64 @@ pub struct AblationArgs {
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     match &args.command {
         EvalCommand::Ablation(a) => ablation(a),
+        EvalCommand::Gaze(g) => gaze(g),
     }
+}
+
+fn gaze(args: &GazeArgs) -> anyhow::Result<ExitCode> {
+    use gcda_eval::gaze::{GazeEvalOptions, evaluate_gaze, gaze_plot_png, gaze_table};
+    super::check_output_outside("--out", &args.out, "--models", std::slice::from_ref(&args.models))?;
+    super::check_output_not_in_dataset("--out", &args.out)?;
+    super::check_output_path("--out", &args.out, super::OutputKind::Dir)?;
+    let preset = args.preset.preset();
+    let device = gcda_nn::cpu_device();
+    let mut provider = TrainedProvider::load_for(std::slice::from_ref(&args.models), &preset, &device)
+        .context("loading the trained run")?;
+    let Some(&subtask) = provider.subtasks().first() else {
+        bail!("--models {}: the run has no subtask", args.models.display());
+    };
+    let task = task_of(subtask);
+    let most = if task == TaskId::MoveBowl { 2 } else { 7 };
+    if let Some(d) = args
+        .distractors
+        .iter()
+        .chain((!args.no_backdrops).then_some(&args.backdrop_distractors))
+        .find(|d| **d > most)
+    {
+        bail!("--distractors {d}: `{}` scenes hold at most {most}", task.name());
+    }
+    if let Some(d) = super::first_repeated(&args.distractors) {
+        bail!("--distractors: {d} is named twice");
+    }
+    let opts = GazeEvalOptions {
+        task,
+        subtask,
+        seed: args.seed,
+        scenes: args.scenes,
+        distractors: args.distractors.clone(),
+        backdrop_distractors: (!args.no_backdrops).then_some(args.backdrop_distractors),
+        preset,
+        progress: true,
+    };
+    let conds = evaluate_gaze(&mut provider, &opts)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let table = gaze_table(&conds, &preset);
+    let md = format!(
+        "# Gaze predictor of `{}` against visual distractors and table cloths\n\nRun `{}`; {} fresh scenes per condition from `--seed {}` (each a whole expert episode of the built-in simulator, every frame); error of the predicted gaze against the recorded (eye-tracker) gaze, raw px, mean of both eyes; \"constant\": the condition's own mean recorded gaze as the answer. `gcda eval gaze --models {} --scenes {} --seed {}`.\n\n{table}\n![gaze error against distractors](gaze.png)\n",
+        subtask.name(),
+        args.models.display(),
+        args.scenes,
+        args.seed,
+        args.models.display(),
+        args.scenes,
+        args.seed
+    );
+    gcda_train::rundir::write_atomic(&args.out.join("report.md"), md.as_bytes())?;
+    gcda_train::rundir::write_atomic(&args.out.join("gaze.json"), &serde_json::to_vec_pretty(&conds)?)?;
+    gaze_plot_png(&args.out.join("gaze.png"), &conds)?;
+    print!("{table}");
+    println!("report: {}", args.out.join("report.md").display());
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The task whose subtask `s` is.

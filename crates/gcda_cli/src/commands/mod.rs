@@ -9,6 +9,7 @@ pub mod rrd;
 pub mod run;
 pub mod serve;
 pub mod sim;
+pub mod sim_args;
 pub mod tasks;
 pub mod tolerance;
 pub mod train;

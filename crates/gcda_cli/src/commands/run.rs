@@ -12,7 +12,7 @@ use gcda_types::{SubtaskId, TaskId, VisionPreset};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::sim::{PresetArg, SceneArgs};
+use super::sim_args::{PresetArg, SceneArgs};
 
 /// Arguments of `gcda run`.
 #[derive(Debug, Args)]

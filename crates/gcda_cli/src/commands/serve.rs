@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::run::ControllerArgs;
-use super::sim::PresetArg;
+use super::sim_args::PresetArg;
 
 /// Arguments of `gcda serve`.
 #[derive(Debug, Args)]

@@ -46,9 +46,10 @@
 use super::teleop::{SpeedLimited, step_or_hold};
 use super::{Expert, NoExpert, TaskConfig, peel_neck, push, table_banana};
 use crate::error::SimError;
+use crate::groups;
 use crate::peel::{self, StripId};
 use crate::seeds::Salt;
-use crate::world::{World, groups};
+use crate::world::World;
 use gcda_types::{ArmSide, SubtaskId, TaskId};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

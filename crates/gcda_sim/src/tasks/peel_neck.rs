@@ -38,7 +38,8 @@ use super::{
 };
 use crate::error::SimError;
 use crate::objects::{self, BananaShape};
-use crate::peel::{self, NeckSpec, PeelStrip, StripId, StripSpec, TearStrength};
+use crate::peel::{self, StripSpec};
+use crate::peel_state::{NeckSpec, PeelStrip, StripId, TearStrength};
 use crate::seeds::Salt;
 use crate::world::{ArmTarget, World};
 use gcda_types::{ArmSide, ArmState, Bimanual};
