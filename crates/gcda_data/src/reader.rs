@@ -829,6 +829,10 @@ impl Dataset {
         // Every frame carries its episode's subtask (what `gcda dataset validate` checks too): a
         // frame of another subtask would be trained as this one's.
         let want = self.subtasks().iter().position(|s| s == meta.subtask.name());
+        let (file, raw_size) = (
+            self.root().join(&info.data_file),
+            self.gcda_meta().and_then(|g| g.raw_size),
+        );
         let frames = (info.from_index..info.to_index)
             .map(|i| {
                 r.record(i).and_then(|rec| {
@@ -845,8 +849,7 @@ impl Dataset {
                             ),
                         });
                     }
-                    let file = self.root().join(&info.data_file);
-                    rec.check_values(&file, self.gcda_meta().and_then(|g| g.raw_size))?;
+                    rec.check_values(&file, raw_size)?;
                     rec.to_frame(self.root())
                 })
             })

@@ -329,7 +329,7 @@ pub fn closed_loop_trials(
             .map(|t| t.loop_events.len() + t.report.as_ref().map_or(0, |r| r.safety_events.len()))
             .sum();
         let log = robot.log.take().unwrap_or_default();
-        if writer.is_some() && recorded_seeds.contains(&s) {
+        if recorded_seeds.contains(&s) {
             tracing::warn!(
                 "trial {i} (scene seed {s}) is already in the recording: run and scored, not recorded again"
             );

@@ -122,6 +122,16 @@ impl std::fmt::Display for GripperAction {
 }
 
 impl Normalizers {
+    /// The gaze statistics of a gaze expressed in a `raw_wh` image: mean = std = half its size,
+    /// so pixels map to `[-1, 1]` (what training writes and a run must hold).
+    pub fn gaze_for_raw(raw_wh: [usize; 2]) -> Normalizer {
+        let [w, h] = raw_wh.map(|v| v as f32 / 2.0);
+        Normalizer {
+            mean: vec![w, h, w, h],
+            std: vec![w, h, w, h],
+        }
+    }
+
     /// Checks every field against the width of what it normalises (20-d state, goal, relative
     /// goal and trajectory states, 14-d action, 6-d F/T, 4-d gaze), every value finite and every
     /// std above zero; the error names the field.

@@ -283,16 +283,15 @@ impl TrainedPolicy {
         let Some(gaze) = &p.gaze else {
             return Err(missing("gaze"));
         };
-        // The gaze enters the networks as pixels over half the raw image (mean = std = half
-        // its size, what training writes): any other statistics move every gaze input.
-        let [w, h] = gaze.raw_wh.map(|v| v as f32 / 2.0);
-        let half = [w, h, w, h];
-        if p.norms.gaze.mean != half || p.norms.gaze.std != half {
+        // The gaze enters the networks as pixels over half the raw image (what training
+        // writes): any other statistics move every gaze input.
+        let want = Normalizers::gaze_for_raw(gaze.raw_wh);
+        if p.norms.gaze != want {
             return Err(load_err(
                 &norms_path,
                 format!(
-                    "gaze: mean {:?} and std {:?}, expected both {half:?} (half the gaze predictor's {}x{} raw image)",
-                    p.norms.gaze.mean, p.norms.gaze.std, gaze.raw_wh[0], gaze.raw_wh[1]
+                    "gaze: mean {:?} and std {:?}, expected both {:?} (half the gaze predictor's {}x{} raw image)",
+                    p.norms.gaze.mean, p.norms.gaze.std, want.mean, gaze.raw_wh[0], gaze.raw_wh[1]
                 ),
             ));
         }
@@ -386,8 +385,6 @@ impl TrainedPolicy {
     ) -> Result<Self, crate::PolicyError> {
         use crate::method::{LocalNetConfig, NetworkPlan};
         let plan = NetworkPlan::new(subtask, method, preset, subtask.spec().uses_force_torque);
-        // The gaze statistics are half the gaze predictor's raw image, as training writes them.
-        let [w, h] = plan.gaze.raw_wh.map(|v| v as f32);
         let id = Normalizer::identity;
         let norms = Normalizers {
             state: id(20),
@@ -395,11 +392,7 @@ impl TrainedPolicy {
             action: id(14),
             relative_goal: id(20),
             force_torque: id(6),
-            gaze: Normalizer::from_stats(
-                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
-                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
-                1e-3,
-            )?,
+            gaze: Normalizers::gaze_for_raw(plan.gaze.raw_wh),
             trajectory: None,
             gripper_action: Default::default(),
         };

@@ -66,6 +66,20 @@ pub struct AugmentConfig {
     pub gaze_shift_px: u32,
 }
 
+/// Refuses a gaze-image translation of half the `image_wh` image's height (its shorter side) or
+/// more ([`AugmentConfig::gaze_shift_px`]): most of the image would be the repeated edge. The
+/// message says what was expected.
+pub fn check_gaze_shift(shift_px: u32, image_wh: [usize; 2]) -> std::result::Result<(), String> {
+    let half = image_wh[0].min(image_wh[1]) / 2;
+    if shift_px as usize >= half {
+        return Err(format!(
+            "{shift_px} px would move the {}x{} global image by half its height or more (expected under {half})",
+            image_wh[0], image_wh[1]
+        ));
+    }
+    Ok(())
+}
+
 fn yes() -> bool {
     true
 }

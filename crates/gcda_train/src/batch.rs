@@ -196,7 +196,6 @@ pub fn fit_normalizers(
     // Without local frames (a Global subtask) the relative goal is never used; keep it
     // well-defined from all acting frames.
     let rel_rows = if local.is_empty() { &acting } else { &local };
-    let [w, h] = data.raw_wh.map(|v| v as f32);
     Ok(Normalizers {
         state: norm(
             moments(all.iter().map(|&i| data.samples[i].state.to_vec()), 20),
@@ -232,14 +231,7 @@ pub fn fit_normalizers(
             1e-2,
             "force/torque",
         )?,
-        gaze: norm(
-            (
-                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
-                vec![w / 2.0, h / 2.0, w / 2.0, h / 2.0],
-            ),
-            1e-3,
-            "gaze",
-        )?,
+        gaze: Normalizers::gaze_for_raw(data.raw_wh),
         trajectory: match trajectory_statistics {
             TrajectoryStatistics::Absolute => None,
             TrajectoryStatistics::GoalRelative => Some(fit_trajectory(data, episodes)?),

@@ -988,16 +988,8 @@ impl Planner<'_> {
         cfg.raw_wh = self.image_wh("gaze predictor raw image", cfg.raw_wh, data.raw_wh)?;
         cfg.optim = self.optim(cfg.optim, NetworkKind::Gaze);
         cfg.keypoint_loss_weight = opts.gaze_keypoint_loss;
-        let half = data.global_wh[0].min(data.global_wh[1]) / 2;
-        if augment.gaze_shift_px as usize >= half {
-            return Err(config_error(
-                "augment.gaze_shift_px",
-                format!(
-                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
-                    augment.gaze_shift_px, data.global_wh[0], data.global_wh[1]
-                ),
-            ));
-        }
+        crate::augment::check_gaze_shift(augment.gaze_shift_px, data.global_wh)
+            .map_err(|m| config_error("augment.gaze_shift_px", m))?;
         let (train, val) = self.both(&|_| Some(0));
         let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
         let mut job = GazeJob::new(cfg, &gazes, true);

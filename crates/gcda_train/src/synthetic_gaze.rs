@@ -301,17 +301,12 @@ impl SyntheticGazeConfig {
     /// more (what `gcda train --gaze-shift-px` refuses too) or more distractors than
     /// [`MAX_DISTRACTORS`].
     pub fn validate(&self) -> Result<()> {
-        let wh = self.net.image_wh;
-        let half = wh[0].min(wh[1]) / 2;
-        if self.train_shift_px as usize >= half {
-            return Err(TrainError::Config {
+        crate::augment::check_gaze_shift(self.train_shift_px, self.net.image_wh).map_err(|message| {
+            TrainError::Config {
                 field: "synthetic gaze train_shift_px (--gaze-shift-px)",
-                message: format!(
-                    "{} px would move the {}x{} global image by half its height or more (expected under {half})",
-                    self.train_shift_px, wh[0], wh[1]
-                ),
-            });
-        }
+                message,
+            }
+        })?;
         if self.distractors > MAX_DISTRACTORS {
             return Err(TrainError::Config {
                 field: "synthetic gaze distractors (--distractors)",

@@ -146,7 +146,7 @@ fn gaze(args: &GazeArgs) -> anyhow::Result<ExitCode> {
         bail!("--models {}: the run has no subtask", args.models.display());
     };
     let task = task_of(subtask);
-    let most = if task == TaskId::MoveBowl { 2 } else { 7 };
+    let most = super::sim_args::max_distractors(task);
     if let Some(d) = args
         .distractors
         .iter()

@@ -224,9 +224,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
                 cfg.task.aim_error_m = mm / 1000.0;
             }
             if let Some(d) = distractors {
-                if *task == TaskId::MoveBowl && d[1] > 2 {
+                let most = super::sim_args::max_distractors(*task);
+                if d[1] > most {
                     bail!(
-                        "--distractors: `move-bowl` places at most 2 (they must stay off the carry path), asked for up to {}",
+                        "--distractors: `{task}` places at most {most} (they must stay off the carry path), asked for up to {}",
                         d[1]
                     );
                 }
@@ -346,16 +347,22 @@ pub fn collect(
     // Another subtask's or seed's demonstrations are the telling difference: say so before the
     // writer compares image sizes and margins (a dataset that needs the writer's repair of an
     // interrupted commit is checked after it).
-    let readable = out.join("meta").join("info.json").is_file()
-        && gcda_data::Dataset::open(out).is_ok_and(|ds| ds.num_episodes() > 0);
-    if readable {
-        check_append(out, task, subtask, seed)?;
+    let existing = out
+        .join("meta")
+        .join("info.json")
+        .is_file()
+        .then(|| gcda_data::Dataset::open(out).ok())
+        .flatten();
+    let checked = existing.is_some();
+    if let Some(ds) = existing {
+        check_append(&ds, out, task, subtask, seed)?;
     }
     let mut writer = DatasetWriter::create_or_append(out, config, WriterOptions::default())
         .with_context(|| format!("opening {} for writing", out.display()))?;
     let done = writer.committed_episodes() as usize;
-    if done > 0 {
-        check_append(out, task, subtask, seed)?;
+    if done > 0 && !checked {
+        let ds = gcda_data::Dataset::open(out).with_context(|| format!("reading {}", out.display()))?;
+        check_append(&ds, out, task, subtask, seed)?;
     }
     if done >= episodes {
         return Ok(CollectSummary {
@@ -397,8 +404,13 @@ pub fn collect(
 /// `task` that this collector made from `seed` (episode `i` from
 /// [`gcda_sim::collect::episode_seed`]`(seed, i)`), so a dataset never mixes tasks and a resumed
 /// collection continues the same sequence of scenes.
-fn check_append(out: &Path, task: TaskId, subtask: SubtaskId, seed: u64) -> anyhow::Result<()> {
-    let ds = gcda_data::Dataset::open(out).with_context(|| format!("reading {}", out.display()))?;
+fn check_append(
+    ds: &gcda_data::Dataset,
+    out: &Path,
+    task: TaskId,
+    subtask: SubtaskId,
+    seed: u64,
+) -> anyhow::Result<()> {
     let task_text = task.spec().description;
     for e in 0..ds.num_episodes() {
         let meta = ds

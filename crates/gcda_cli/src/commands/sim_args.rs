@@ -26,6 +26,12 @@ impl PresetArg {
     }
 }
 
+/// The most distractor objects `task`'s scenes place: 7 (the paper's robustness experiments);
+/// MoveBowl 2 (they must stay off the carry path).
+pub fn max_distractors(task: TaskId) -> usize {
+    if task == TaskId::MoveBowl { 2 } else { 7 }
+}
+
 /// Scene options shared by `gcda sim collect` and `gcda run --sim` (evaluate on the scenes you
 /// mean: the same gripper as the demonstrations, known or novel objects and backgrounds for the
 /// paper's robustness experiment).
