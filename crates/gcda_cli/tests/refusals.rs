@@ -268,6 +268,14 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--erase-prob", "not a probability"],
         ),
         (
+            [&train[..], &["--gaze-global-share", "1"]].concat(),
+            &["--gaze-global-share", "not a share in [0, 0.9]"],
+        ),
+        (
+            [&train[..], &["--gaze-global-share", "-0.5"]].concat(),
+            &["--gaze-global-share", "not a share"],
+        ),
+        (
             [&banana_collect("peel-neck")[..], &["--aim-error-mm", "30"]].concat(),
             &["--aim-error-mm", "pick-coin and grasp-neck", "`peel-neck`"],
         ),

@@ -3,7 +3,8 @@
 //! The operator fixates a 3-D point (the current target); the gaze is that point projected
 //! through each eye's pinhole camera, plus a fixation offset and per-sample jitter. When the
 //! attended point changes by more than 2 cm the eyes follow after a saccade lag of a tick or two;
-//! an episode starts with the eyes on the operator's own hand. With a small probability per tick
+//! an episode's first sample fixates its first attended point (the expert's look point: the
+//! target), unless [`EyeTracker::start_at`] put the eyes elsewhere. With a small probability per tick
 //! the tracker drops out and repeats its last sample (what a real tracker's driver does on a
 //! blink).
 //!

@@ -37,7 +37,7 @@
 
 use crate::error::SimError;
 use crate::objects::{self, ThinKind};
-use crate::peel::StripId;
+use crate::peel_state::StripId;
 use crate::render::Material;
 use crate::seeds::Salt;
 use crate::world::{ArmTarget, World, WorldConfig};

@@ -252,6 +252,9 @@ pub struct Item {
     pub index: usize,
     /// Class label (0 for regression networks).
     pub label: usize,
+    /// Which repetition of its frame this item is (0 for the first; a frame repeated to weigh
+    /// more, as the gaze predictor's global-phase frames, gets its own augmentation per copy).
+    pub copy: u32,
 }
 
 /// A batch as host vectors, ready to become tensors.
@@ -423,8 +426,13 @@ impl LoaderSpec {
                     ),
                 });
             }
-            let aug_seed =
-                seed.map(|(run, epoch)| sample_seed(run, epoch, (it.source as u64) << 32 | it.index as u64));
+            let aug_seed = seed.map(|(run, epoch)| {
+                sample_seed(
+                    run,
+                    epoch,
+                    u64::from(it.copy) << 48 | (it.source as u64) << 32 | it.index as u64,
+                )
+            });
             // The crop inside the stored window: its centre, moved by the crop shift in training.
             let [dx, dy] = aug_seed.map_or([0, 0], |sd| crop_shift(self.augment.crop_shift_px, margin, sd));
             // The global image translated (gaze predictor only): the recorded gaze moves with it.

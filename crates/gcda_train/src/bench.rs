@@ -52,6 +52,7 @@ fn synthetic_batch(b: usize, wh: [usize; 2], max_len: usize) -> HostBatch {
                 source: 0,
                 index: i,
                 label: i % 2,
+                copy: 0,
             })
             .collect(),
         image: rng

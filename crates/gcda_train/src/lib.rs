@@ -35,6 +35,9 @@ pub use batch::{GoalStatistics, GripperAction, TrajectoryStatistics};
 pub use error::TrainError;
 pub use fit::LrDecay;
 pub use metrics::{MetricRow, MetricsLog};
-pub use run::{NetworkKind, Schedule, TrainOptions, TrainSummary, check_options, train};
+pub use run::{
+    GAZE_GLOBAL_SHARE, MAX_GAZE_GLOBAL_SHARE, NetworkKind, Schedule, TrainOptions, TrainSummary,
+    check_options, train,
+};
 pub use rundir::{RunDir, RunManifest, dataset_fingerprint};
 pub use split::EpisodeSplit;

@@ -92,6 +92,39 @@ impl std::str::FromStr for NetworkKind {
     }
 }
 
+/// [`TrainOptions::gaze_global_share`]'s default: half of the gaze predictor's training frames
+/// from the global phase. Measured on PickCoin (1,500 demonstrations, the PyTorch twin of the
+/// predictor, 15,000 steps; docs/benchmarks.md): on every frame once the predictor's first-frame
+/// error stays at the constant predictor's (21.5 px against 22.2) while its all-frames error falls
+/// to 10.2; with half of each batch from the global phase the first frame falls too.
+pub const GAZE_GLOBAL_SHARE: f32 = 0.5;
+
+/// The largest [`TrainOptions::gaze_global_share`] (at a share near 1 the global-phase frames
+/// would be repeated without bound).
+pub const MAX_GAZE_GLOBAL_SHARE: f32 = 0.9;
+
+/// `items` with the items that `is_global` picks repeated until they are `share` of the whole
+/// (rounded; each repeated the same number of times, the first ones once more for the rest).
+/// Unchanged where they already are, where `share` is 0, or where either kind is absent.
+fn with_share(items: Vec<Item>, is_global: impl Fn(&Item) -> bool, share: f32) -> Vec<Item> {
+    let (global, local): (Vec<Item>, Vec<Item>) = items.iter().partition(|it| is_global(it));
+    if share <= 0.0 || global.is_empty() || local.is_empty() {
+        return items;
+    }
+    let share = f64::from(share.min(MAX_GAZE_GLOBAL_SHARE));
+    let want = (share / (1.0 - share) * local.len() as f64).round() as usize;
+    if want <= global.len() {
+        return items;
+    }
+    let n = global.len();
+    let mut out = items;
+    out.extend((n..want).map(|k| Item {
+        copy: (k / n) as u32,
+        ..global[k % n]
+    }));
+    out
+}
+
 /// Epochs and learning rates per network.
 ///
 /// `paper`: the paper's recipe — 500 epochs for GraspNeck/Reach* and 300 for the other subtasks,
@@ -244,6 +277,13 @@ pub struct TrainOptions {
     /// ([`GazePredictorConfig::keypoint_loss_weight`]; 0 is the paper's NLL alone; the presets use
     /// [`gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT`]).
     pub gaze_keypoint_loss: f32,
+    /// Share of the gaze predictor's training frames drawn from the global phase (frames labelled
+    /// global: the hand is not yet in the fovea), reached by repeating those frames; 0 trains on
+    /// every frame once (the paper). Why: where the local phase is most of an episode (PickCoin:
+    /// 87 % of the frames) the hand sits at the gaze in nearly every frame, and the predictor
+    /// learns to look at the hand, which at the first frame, where the global network plans, is
+    /// far from the target ([`GAZE_GLOBAL_SHARE`]).
+    pub gaze_global_share: f32,
     /// Feed the right wrist's force/torque to the local-action network of a subtask whose Table I
     /// row does not (the paper feeds it to Peel* only, where it is always on). Departs from the
     /// paper; for PickCoin, whose expert closes when the fingers meet the table: the F/T feels
@@ -283,6 +323,7 @@ impl TrainOptions {
             gripper_action: GripperAction::default(),
             augment: AugmentConfig::default(),
             gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
+            gaze_global_share: GAZE_GLOBAL_SHARE,
             local_force_torque: false,
         }
     }
@@ -329,6 +370,9 @@ pub struct TrainConfig {
     /// The form of the action's gripper values (manifests without it: delta).
     #[serde(default)]
     pub gripper_action: GripperAction,
+    /// [`TrainOptions::gaze_global_share`] (manifests without it: 0, every frame once).
+    #[serde(default)]
+    pub gaze_global_share: f32,
 }
 
 /// One network's line in the summary.
@@ -488,6 +532,15 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             format!(
                 "`{}` is hand-crafted: it has no networks to train",
                 opts.subtask.name()
+            ),
+        ));
+    }
+    if !(0.0..=MAX_GAZE_GLOBAL_SHARE).contains(&opts.gaze_global_share) {
+        return Err(config_error(
+            "gaze_global_share",
+            format!(
+                "{} is not a share in [0, {MAX_GAZE_GLOBAL_SHARE}]",
+                opts.gaze_global_share
             ),
         ));
     }
@@ -662,6 +715,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         goal_statistics: opts.goal_statistics,
         trajectory_statistics: opts.trajectory_statistics,
         gripper_action: opts.gripper_action,
+        gaze_global_share: opts.gaze_global_share,
     };
     let run = open_run(opts, &config, &planned, &norms)?;
     decoder.bar.finish_with_message(format!(
@@ -952,6 +1006,7 @@ impl Planner<'_> {
                     source: 0,
                     index: i,
                     label,
+                    copy: 0,
                 })
             })
             .collect()
@@ -991,6 +1046,11 @@ impl Planner<'_> {
         crate::augment::check_gaze_shift(augment.gaze_shift_px, data.global_wh)
             .map_err(|m| config_error("augment.gaze_shift_px", m))?;
         let (train, val) = self.both(&|_| Some(0));
+        let train = with_share(
+            train,
+            |it| data.samples[it.index].label == ActionTypeLabel::Global,
+            opts.gaze_global_share,
+        );
         let gazes: Vec<[f32; 4]> = train.iter().map(|it| data.samples[it.index].gaze).collect();
         let mut job = GazeJob::new(cfg, &gazes, true);
         if augment.gaze_shift_px > 0 {
@@ -1079,6 +1139,7 @@ impl Planner<'_> {
                     source: 1,
                     index: i,
                     label: 1,
+                    copy: 0,
                 })
                 .collect()
         };
@@ -1229,5 +1290,40 @@ mod tests {
         assert!(v.as_object_mut().unwrap().remove("global").is_some());
         let old: Schedule = serde_json::from_value(v).unwrap();
         assert_eq!(old, base);
+    }
+
+    fn item(index: usize, label: usize) -> Item {
+        Item {
+            source: 0,
+            index,
+            label,
+            copy: 0,
+        }
+    }
+
+    #[test]
+    fn global_phase_frames_are_repeated_to_their_share_each_copy_its_own() {
+        // 2 global frames among 10: half of the items needs 8 global ones.
+        let items: Vec<Item> = (0..10).map(|i| item(i, usize::from(i >= 2))).collect();
+        let out = with_share(items.clone(), |it| it.label == 0, 0.5);
+        assert_eq!(out[..10], items[..]);
+        let global: Vec<&Item> = out.iter().filter(|it| it.label == 0).collect();
+        assert_eq!(global.len(), 8);
+        assert_eq!(out.len(), 16);
+        // Each frame four times, as four distinct copies (their own augmentation draws).
+        for frame in [0, 1] {
+            let mut copies: Vec<u32> = global
+                .iter()
+                .filter(|it| it.index == frame)
+                .map(|it| it.copy)
+                .collect();
+            copies.sort_unstable();
+            assert_eq!(copies, [0, 1, 2, 3]);
+        }
+        // Unchanged at share 0, where the share already holds, and without one of the kinds.
+        assert_eq!(with_share(items.clone(), |it| it.label == 0, 0.0), items);
+        assert_eq!(with_share(items.clone(), |it| it.label == 0, 0.2), items);
+        assert_eq!(with_share(items.clone(), |_| true, 0.5), items);
+        assert_eq!(with_share(items.clone(), |_| false, 0.5), items);
     }
 }

@@ -244,6 +244,7 @@ fn batch(cfg: &SyntheticGazeConfig, s: Synthetic) -> (HostBatch, Vec<f32>) {
                 source: 0,
                 index,
                 label: 0,
+                copy: 0,
             })
             .collect(),
         image: s.image,

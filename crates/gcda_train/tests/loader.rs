@@ -39,6 +39,7 @@ fn acting_items(data: &SubtaskData) -> Vec<Item> {
             source: 0,
             index,
             label: 0,
+            copy: 0,
         })
         .collect()
 }
@@ -50,6 +51,7 @@ fn first_items(data: &SubtaskData, n: usize) -> Vec<Item> {
             source: 0,
             index,
             label: 0,
+            copy: 0,
         })
         .collect()
 }

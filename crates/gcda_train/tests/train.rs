@@ -227,6 +227,14 @@ fn clear_errors() {
         matches!(e, TrainError::Invalid { ref field, .. } if field == "config.trajectory_statistics"),
         "{e}"
     );
+    let mut o = options(&out, &[NetworkKind::Gaze], 1);
+    o.resume = true;
+    o.gaze_global_share = 0.0;
+    let e = train(&o).unwrap_err();
+    assert!(
+        matches!(e, TrainError::Invalid { ref field, .. } if field == "config.gaze_global_share"),
+        "{e}"
+    );
     // An absolute gripper target for a gaze predictor alone means nothing: refused before the
     // resume is looked at.
     let mut o = options(&out, &[NetworkKind::Gaze], 1);
@@ -261,6 +269,28 @@ fn clear_errors() {
     o.data = tmp.path().join("nope");
     let e = train(&o).unwrap_err().to_string();
     assert!(e.contains("nope"), "{e}");
+}
+
+#[test]
+fn the_gaze_predictor_sees_the_global_phase_at_its_share() {
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = |share: f32, name: &str| {
+        let mut o = options(&tmp.path().join(name), &[NetworkKind::Gaze], 1);
+        o.gaze_global_share = share;
+        let s = train(&o).unwrap();
+        s.networks[0].state.steps
+    };
+    // GraspNeck's fixture: the local phase is most of each episode, so half of the frames from
+    // the global phase means more items per epoch; 0 is every frame once.
+    let (once, shared) = (steps(0.0, "once"), steps(0.5, "shared"));
+    assert!(shared > once, "{shared} steps at share 0.5, {once} at 0");
+    let mut o = options(&tmp.path().join("bad"), &[NetworkKind::Gaze], 1);
+    o.gaze_global_share = 1.0;
+    let e = train(&o).unwrap_err().to_string();
+    assert!(
+        e.contains("gaze_global_share") && e.contains("not a share"),
+        "{e}"
+    );
 }
 
 /// Synthetic ReachRight (3 cases) and PeelRight datasets (`gcda_data::synth`, fast to build)

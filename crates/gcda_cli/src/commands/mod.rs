@@ -88,6 +88,17 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
     }
 }
 
+/// Value parser of `--gaze-global-share`: a share in [0, [`gcda_train::MAX_GAZE_GLOBAL_SHARE`]]
+/// (a share of 1 would repeat the global-phase frames without end).
+pub fn parse_share(s: &str) -> Result<f32, String> {
+    let max = gcda_train::MAX_GAZE_GLOBAL_SHARE;
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=max).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{} is not a share in [0, {max}]", shown(v.into()))),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// The first entry of a list option that an earlier entry repeats (`--subtasks a,a`).
 pub fn first_repeated<T: PartialEq>(items: &[T]) -> Option<&T> {
     items

@@ -116,6 +116,12 @@ pub struct TrainArgs {
     /// away and not the target itself, and answers the mean gaze on an episode's first frame.
     #[arg(long, default_value_t = gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT, value_parser = super::parse_non_negative_f32, allow_negative_numbers = true)]
     pub gaze_keypoint_loss: f32,
+    /// Share of the gaze predictor's training frames from the global phase (the hand not yet in
+    /// the fovea), reached by repeating them; 0 trains on every frame once (the paper). Where the
+    /// local phase is most of an episode the predictor otherwise learns to look at the hand, which
+    /// at the first frame, where the global network plans, is far from the target.
+    #[arg(long, default_value_t = gcda_train::GAZE_GLOBAL_SHARE, value_parser = super::parse_share, allow_negative_numbers = true)]
+    pub gaze_global_share: f32,
     /// Also feed the right wrist's force/torque to the local-action network (as the paper does
     /// for Peel*, where it is always on). Departs from the paper: for PickCoin, whose grasp
     /// starts when the fingers meet the table, a contact the F/T feels and the fovea hardly shows.
@@ -188,6 +194,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         },
         gaze_keypoint_loss: args.gaze_keypoint_loss,
+        gaze_global_share: args.gaze_global_share,
         local_force_torque: args.local_force_torque,
     };
     // Options first (cheap), then the datasets' checksums, then the decode.

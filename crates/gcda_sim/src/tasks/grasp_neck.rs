@@ -78,7 +78,6 @@ struct GraspNeckExpert {
     phase: Phase,
     approach: Approach,
     yaw_ref: Vector,
-    pre_height_m: f32,
     grip_depth_frac: f32,
     gain: f32,
     left: ArmTarget,
@@ -148,7 +147,6 @@ impl Expert for GraspNeckExpert {
             }
         };
         self.last = right;
-        let _ = self.pre_height_m;
         ExpertCommand::new(self.left, right, tip - axis * (0.5 * neck_len), done)
     }
 }
@@ -165,18 +163,20 @@ fn grasp_neck_expert(
     let start = world.tool_iso(ArmSide::Right);
     let (tip, axis, _) = GraspNeckExpert::neck(world);
     let yaw_ref = Rotation::from_rotation_z(rng.random_range(-0.4..0.4)) * (start.rotation * Vector::X);
+    // The draws keep their order (the approach placeholder, then the height above the tip).
+    let approach = random_approach(rng, start, start, 0.0, 0.0);
+    let pre_height_m: f32 = rng.random_range(0.05..0.08);
     let mut expert = GraspNeckExpert {
         phase: Phase::Approach(0),
-        approach: random_approach(rng, start, start, 0.0, 0.0),
+        approach,
         yaw_ref,
-        pre_height_m: rng.random_range(0.05..0.08),
         grip_depth_frac: rng.random_range(0.6..0.75),
         gain: rng.random_range(0.55..0.85),
         left,
         last: hold(world, ArmSide::Right),
     };
     let aim = tip
-        + axis * expert.pre_height_m
+        + axis * pre_height_m
         + Vector::new(symmetric(rng, aim_error_m), symmetric(rng, aim_error_m), 0.0);
     let goal = Pose::from_parts(aim, expert.grasp_rot(axis));
     let preshape = rng.random_range(0.3..0.45);

@@ -20,7 +20,7 @@ use super::reach::reach_setup;
 use super::teleop::{limit_command, step_or_hold};
 use super::{Expert, ExpertCommand, NoExpert, Subtask, TaskConfig, TaskSetup};
 use crate::error::SimError;
-use crate::peel::StripId;
+use crate::peel_state::StripId;
 use crate::seeds::Salt;
 use crate::world::{ArmTarget, World};
 use gcda_types::ArmSide;

@@ -34,7 +34,7 @@ use super::motion::{Approach, Phase, clamp_norm, hold, pose_of, random_approach}
 use super::peeling::{Stage, banana_start, border, build_world, flap_rot, parked_right_hand, strip_of};
 use super::{Expert, ExpertCommand, NoExpert, Subtask, TaskConfig, TaskSetup, touching};
 use crate::error::SimError;
-use crate::peel::StripId;
+use crate::peel_state::StripId;
 use crate::seeds::Salt;
 use crate::world::{ArmTarget, World};
 use gcda_types::{ArmSide, ArmState, Bimanual, HardToReachCase};

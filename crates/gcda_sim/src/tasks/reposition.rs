@@ -23,7 +23,7 @@ use super::peeling::{
 use super::reach::clear_tcp;
 use super::{Expert, ExpertCommand, NoExpert, Subtask, TaskConfig, TaskSetup};
 use crate::error::SimError;
-use crate::peel::StripId;
+use crate::peel_state::StripId;
 use crate::seeds::Salt;
 use crate::world::{ArmTarget, World, pose_to_iso};
 use gcda_types::{ArmSide, Bimanual};
