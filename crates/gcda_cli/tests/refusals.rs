@@ -230,7 +230,7 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["local_force_torque", "`grasp-banana` with method `gc-da`"],
         ),
         (
-            [&train[..], &["--only", "local", "--erase-gaze", "false"]].concat(),
+            [&train[..], &["--only", "local", "--erase-gaze", "true"]].concat(),
             &["erase_gaze", "not trained here"],
         ),
         (

@@ -46,10 +46,13 @@ pub struct AugmentConfig {
     #[serde(default)]
     pub crop_shift_px: f32,
     /// Erase rectangles of the gaze predictor's global image as well (the paper applies its
-    /// augmentation to every network). The gaze target is a banana of a few pixels in a 128x72
-    /// image; a rectangle of up to a third of one eye's image can hide it from that eye, leaving a
-    /// label no image supports. Photometric jitter applies either way. True in manifests written
-    /// before it existed.
+    /// augmentation to every network). Off by default, a departure from the paper: the gaze
+    /// target is a few pixels of a 128x72 image (PickCoin's coin 1-2 px, the banana ~17x2), and a
+    /// rectangle of up to a third of one eye's image hides it from that eye, leaving a label no
+    /// image supports. Measured on PickCoin (1,500 demonstrations, docs/benchmarks.md): with
+    /// erasing the predictor's first-frame error stays above the constant predictor's; without
+    /// it, and with [`crate::GAZE_GLOBAL_SHARE`], it falls to ~0.55x. Photometric jitter
+    /// applies either way. True in manifests written before it existed.
     #[serde(default = "yes")]
     pub erase_gaze: bool,
     /// Translation of the gaze predictor's global image, most global-image pixels per axis: both
@@ -95,7 +98,7 @@ impl Default for AugmentConfig {
             erase_area: [0.02, 0.33],
             erase_aspect: [0.3, 3.3],
             crop_shift_px: 8.0,
-            erase_gaze: true,
+            erase_gaze: false,
             gaze_shift_px: 0,
         }
     }
@@ -115,6 +118,17 @@ impl AugmentConfig {
             crop_shift_px: 0.0,
             erase_gaze: false,
             gaze_shift_px: 0,
+        }
+    }
+
+    /// This augmentation without its photometric jitter (brightness, contrast, saturation, hue).
+    pub fn without_jitter(self) -> Self {
+        Self {
+            brightness: 0.0,
+            contrast: 0.0,
+            saturation: 0.0,
+            hue: 0.0,
+            ..self
         }
     }
 
@@ -389,6 +403,23 @@ mod tests {
         let mut a = scene();
         augment_stereo(&mut [&mut a], &AugmentConfig::none(), 3);
         assert_eq!(a, scene());
+    }
+
+    #[test]
+    fn without_jitter_keeps_the_colours_and_the_rest() {
+        let cfg = AugmentConfig {
+            erase_prob: 0.0,
+            ..AugmentConfig::default()
+        };
+        let mut jittered = scene();
+        augment_stereo(&mut [&mut jittered], &cfg, 5);
+        assert_ne!(jittered, scene());
+        let plain = cfg.without_jitter();
+        let mut kept = scene();
+        augment_stereo(&mut [&mut kept], &plain, 5);
+        assert_eq!(kept, scene());
+        assert_eq!(plain.crop_shift_px, cfg.crop_shift_px);
+        assert_eq!(plain.gaze_shift_px, cfg.gaze_shift_px);
     }
 
     #[test]

@@ -266,10 +266,13 @@ impl Job for GazeJob {
                 m.add("gaze_error_pct_width", 100.0 * e_mode / width, 1.0);
                 m.add("baseline_error_pct_width", 100.0 * e_base / width, 1.0);
                 m.add("baseline_error_px", e_base, 1.0);
-                m.add("gaze_mean_error_px", gaze_error_px(&mean[row], t)?, 1.0);
-                m.add("gaze_top_error_px", gaze_error_px(&top[row], t)?, 1.0);
+                let (e_mean, e_top) = (gaze_error_px(&mean[row], t)?, gaze_error_px(&top[row], t)?);
+                m.add("gaze_mean_error_px", e_mean, 1.0);
+                m.add("gaze_top_error_px", e_top, 1.0);
                 if first {
                     m.add("gaze_error_t0_px", e_mode, 1.0);
+                    m.add("gaze_mean_error_t0_px", e_mean, 1.0);
+                    m.add("gaze_top_error_t0_px", e_top, 1.0);
                     m.add("baseline_error_t0_px", e_base, 1.0);
                 }
             }

@@ -590,10 +590,10 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ),
         ));
     }
-    if !opts.augment.erase_gaze && !opts.trains(NetworkKind::Gaze) {
+    if opts.augment.erase_gaze && !opts.trains(NetworkKind::Gaze) {
         return Err(config_error(
             "augment.erase_gaze",
-            "the gaze predictor is not trained here (--only), so its erasing cannot be switched off".into(),
+            "the gaze predictor is not trained here (--only), so its erasing cannot be switched on".into(),
         ));
     }
     if opts.augment.gaze_shift_px > 0 && !opts.trains(NetworkKind::Gaze) {

@@ -99,11 +99,16 @@ pub struct TrainArgs {
     /// true`. A few-pixel target (PickCoin's coin) can be erased with it. 0 disables it.
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_prob, value_parser = super::parse_probability)]
     pub erase_prob: f32,
-    /// Whether random erasing also applies to the gaze predictor's global image (`true`, the
-    /// paper's augmentation of every network, or `false`: photometric jitter only, so no
+    /// Whether random erasing also applies to the gaze predictor's global image (`true`: the
+    /// paper's augmentation of every network; `false`, the default: photometric jitter only, so no
     /// rectangle hides the few-pixel gaze target from one eye).
     #[arg(long, default_value_t = gcda_train::AugmentConfig::default().erase_gaze, action = clap::ArgAction::Set)]
     pub erase_gaze: bool,
+    /// Photometric jitter of every training image (brightness, contrast and saturation within
+    /// ±20 %, hue within ±0.05 of a turn, the same for both eyes), as the paper augments; `false`
+    /// trains on the recorded colours.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub jitter: bool,
     /// Translate the gaze predictor's global image in training by up to this many global-image
     /// pixels per axis (uniform, both eyes alike), the recorded gaze moved with it, so that the
     /// predictor sees its target move across the image and not only the few pixels it moves
@@ -186,12 +191,19 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         goal_statistics: args.goal_statistics,
         trajectory_statistics: args.trajectory_statistics,
         gripper_action: args.gripper_action,
-        augment: gcda_train::AugmentConfig {
-            crop_shift_px: args.crop_shift_px,
-            erase_prob: args.erase_prob,
-            erase_gaze: args.erase_gaze,
-            gaze_shift_px: args.gaze_shift_px,
-            ..Default::default()
+        augment: {
+            let augment = gcda_train::AugmentConfig {
+                crop_shift_px: args.crop_shift_px,
+                erase_prob: args.erase_prob,
+                erase_gaze: args.erase_gaze,
+                gaze_shift_px: args.gaze_shift_px,
+                ..Default::default()
+            };
+            if args.jitter {
+                augment
+            } else {
+                augment.without_jitter()
+            }
         },
         gaze_keypoint_loss: args.gaze_keypoint_loss,
         gaze_global_share: args.gaze_global_share,
