@@ -268,6 +268,10 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--erase-prob", "not a probability"],
         ),
         (
+            [&train[..], &["--hue-jitter", "0.6"]].concat(),
+            &["--hue-jitter", "not a hue shift in [0, 0.5]"],
+        ),
+        (
             [&train[..], &["--gaze-global-share", "1"]].concat(),
             &["--gaze-global-share", "not a share in [0, 0.9]"],
         ),

@@ -99,6 +99,19 @@ pub fn parse_share(s: &str) -> Result<f32, String> {
     }
 }
 
+/// Value parser of `--hue-jitter`: a hue shift in [0, 0.5] turns (half the colour circle either
+/// way is every hue).
+pub fn parse_hue(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=0.5).contains(&v) => Ok(v),
+        Ok(v) => Err(format!(
+            "{} is not a hue shift in [0, 0.5] turns",
+            shown(v.into())
+        )),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}
+
 /// The first entry of a list option that an earlier entry repeats (`--subtasks a,a`).
 pub fn first_repeated<T: PartialEq>(items: &[T]) -> Option<&T> {
     items

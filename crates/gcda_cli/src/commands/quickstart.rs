@@ -30,7 +30,7 @@ pub enum QuickstartSubtask {
     /// global-action network. At the defaults its policy succeeds in most unseen scenes.
     GraspBanana,
     /// PickCoin (G->L): the right hand picks a coin; gaze, ATC, global and local networks. Its
-    /// policy does not succeed yet at this budget (the coin is ~1.5 px in the global image).
+    /// policy does not succeed at this budget (from 1,500 demonstrations 5/50: docs/benchmarks.md).
     PickCoin,
 }
 

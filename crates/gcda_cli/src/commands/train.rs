@@ -109,6 +109,11 @@ pub struct TrainArgs {
     /// trains on the recorded colours.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub jitter: bool,
+    /// Largest hue shift of the photometric jitter, in turns of the colour circle (0.5: any hue;
+    /// the default 0.05 keeps a yellow banana yellow). A larger shift shows the networks cloths
+    /// and objects in colours the demonstrations never had.
+    #[arg(long, default_value_t = gcda_train::AugmentConfig::default().hue, value_parser = super::parse_hue)]
+    pub hue_jitter: f32,
     /// Translate the gaze predictor's global image in training by up to this many global-image
     /// pixels per axis (uniform, both eyes alike), the recorded gaze moved with it, so that the
     /// predictor sees its target move across the image and not only the few pixels it moves
@@ -197,6 +202,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
                 erase_prob: args.erase_prob,
                 erase_gaze: args.erase_gaze,
                 gaze_shift_px: args.gaze_shift_px,
+                hue: args.hue_jitter,
                 ..Default::default()
             };
             if args.jitter {
