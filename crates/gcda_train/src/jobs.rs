@@ -512,6 +512,10 @@ impl LocalJob {
     }
 }
 
+/// A local-phase frame whose hand is farther than this beside its goal (sideways, mm) counts in the
+/// local network's `goal_error_xy_beside_mm`: whether it reads an offset it must correct.
+const BESIDE_MM: f64 = 10.0;
+
 impl Job for LocalJob {
     type Model = LocalActionNet;
     type Config = LocalActionConfig;
@@ -553,6 +557,12 @@ impl Job for LocalJob {
                     m.add("goal_error_xy_mm", o[0].hypot(o[1]), 1.0);
                     m.add("baseline_goal_error_mm", length_mm(c), 1.0);
                     m.add("baseline_goal_error_xy_mm", c[0].hypot(c[1]), 1.0);
+                    // The frames that ask for a sideways correction (the hand more than
+                    // BESIDE_MM beside its goal): few in a demonstration, most of a failing trial.
+                    if c[0].hypot(c[1]) > BESIDE_MM {
+                        m.add("goal_error_xy_beside_mm", o[0].hypot(o[1]), 1.0);
+                        m.add("baseline_goal_error_xy_beside_mm", c[0].hypot(c[1]), 1.0);
+                    }
                 }
             }
         }
