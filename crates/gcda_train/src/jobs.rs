@@ -558,7 +558,7 @@ impl Job for LocalJob {
                     m.add("baseline_goal_error_mm", length_mm(c), 1.0);
                     m.add("baseline_goal_error_xy_mm", c[0].hypot(c[1]), 1.0);
                     // The frames that ask for a sideways correction (the hand more than
-                    // BESIDE_MM beside its goal): few in a demonstration, most of a failing trial.
+                    // BESIDE_MM beside its goal): a quarter of PickCoin's, most of a failing trial.
                     if c[0].hypot(c[1]) > BESIDE_MM {
                         m.add("goal_error_xy_beside_mm", o[0].hypot(o[1]), 1.0);
                         m.add("baseline_goal_error_xy_beside_mm", c[0].hypot(c[1]), 1.0);

@@ -99,8 +99,12 @@ impl std::str::FromStr for NetworkKind {
 /// to 10.2; with half of each batch from the global phase the first frame falls too.
 pub const GAZE_GLOBAL_SHARE: f32 = 0.5;
 
-/// The largest [`TrainOptions::gaze_global_share`] (at a share near 1 the global-phase frames
-/// would be repeated without bound).
+/// A local-phase frame whose acting hand is farther than this beside its goal (horizontally) asks
+/// for a sideways correction ([`TrainOptions::local_beside_share`]).
+const BESIDE_M: f64 = 0.010;
+
+/// The largest [`TrainOptions::gaze_global_share`] and [`TrainOptions::local_beside_share`] (at a
+/// share near 1 the repeated frames would be repeated without bound).
 pub const MAX_GAZE_GLOBAL_SHARE: f32 = 0.9;
 
 /// `items` with the items that `is_global` picks repeated until they are `share` of the whole
@@ -284,6 +288,13 @@ pub struct TrainOptions {
     /// learns to look at the hand, which at the first frame, where the global network plans, is
     /// far from the target ([`GAZE_GLOBAL_SHARE`]).
     pub gaze_global_share: f32,
+    /// Share of the reactive local-action network's training frames whose acting hand is more
+    /// than 10 mm beside (horizontally) its goal, reached by repeating them; 0 (the default, the
+    /// paper) trains on every frame once. Why: once a demonstrator's hand is over its target it
+    /// only descends, closes and lifts, so most local frames ask for no sideways motion
+    /// (PickCoin, 360 demonstrations aiming up to 30 mm beside the coin: median 0.5 mm, 26 % of
+    /// the frames beyond 10 mm), and in closed loop a PickCoin network stands where the hand is.
+    pub local_beside_share: f32,
     /// Feed the right wrist's force/torque to the local-action network of a subtask whose Table I
     /// row does not (the paper feeds it to Peel* only, where it is always on). Departs from the
     /// paper; for PickCoin, whose expert closes when the fingers meet the table: the F/T feels
@@ -324,6 +335,7 @@ impl TrainOptions {
             augment: AugmentConfig::default(),
             gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
             gaze_global_share: GAZE_GLOBAL_SHARE,
+            local_beside_share: 0.0,
             local_force_torque: false,
         }
     }
@@ -373,6 +385,9 @@ pub struct TrainConfig {
     /// [`TrainOptions::gaze_global_share`] (manifests without it: 0, every frame once).
     #[serde(default)]
     pub gaze_global_share: f32,
+    /// [`TrainOptions::local_beside_share`] (manifests without it: 0, every frame once).
+    #[serde(default)]
+    pub local_beside_share: f32,
 }
 
 /// One network's line in the summary.
@@ -535,14 +550,16 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
             ),
         ));
     }
-    if !(0.0..=MAX_GAZE_GLOBAL_SHARE).contains(&opts.gaze_global_share) {
-        return Err(config_error(
-            "gaze_global_share",
-            format!(
-                "{} is not a share in [0, {MAX_GAZE_GLOBAL_SHARE}]",
-                opts.gaze_global_share
-            ),
-        ));
+    for (field, share) in [
+        ("gaze_global_share", opts.gaze_global_share),
+        ("local_beside_share", opts.local_beside_share),
+    ] {
+        if !(0.0..=MAX_GAZE_GLOBAL_SHARE).contains(&share) {
+            return Err(config_error(
+                field,
+                format!("{share} is not a share in [0, {MAX_GAZE_GLOBAL_SHARE}]"),
+            ));
+        }
     }
     if let Some(only) = &opts.only
         && let Some((_, twice)) = only.iter().enumerate().find(|(i, k)| only[..*i].contains(k))
@@ -716,6 +733,7 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         trajectory_statistics: opts.trajectory_statistics,
         gripper_action: opts.gripper_action,
         gaze_global_share: opts.gaze_global_share,
+        local_beside_share: opts.local_beside_share,
     };
     let run = open_run(opts, &config, &planned, &norms)?;
     decoder.bar.finish_with_message(format!(
@@ -1190,6 +1208,16 @@ impl Planner<'_> {
             .then_some(0)
         };
         let (train, val) = self.both(&keep);
+        // The acting arm's horizontal distance from its goal (metres), from the raw states.
+        let k = 10 * usize::from(self.arm == gcda_types::ArmSide::Right);
+        let beside = |it: &Item| {
+            let (s, g) = (&data.samples[it.index].state, data.goal(it.index));
+            f64::from((g[k] - s[k]).hypot(g[k + 1] - s[k + 1])) > BESIDE_M
+        };
+        let train = match cfg {
+            LocalNetConfig::Reactive(_) => with_share(train, beside, self.opts.local_beside_share),
+            LocalNetConfig::Trajectory(_) => train,
+        };
         let role = Role::Local(case.unwrap_or(HardToReachCase::Normal));
         let what = "local-action network fovea";
         Ok(match cfg {

@@ -293,6 +293,20 @@ fn the_gaze_predictor_sees_the_global_phase_at_its_share() {
     );
 }
 
+#[test]
+fn the_local_network_sees_its_corrections_at_their_share() {
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = |share: f32, name: &str| {
+        let mut o = options(&tmp.path().join(name), &[NetworkKind::Local], 1);
+        o.local_beside_share = share;
+        let s = train(&o).unwrap();
+        s.networks[0].state.steps
+    };
+    // GraspNeck's fixture: few local frames have the hand more than 10 mm beside its goal.
+    let (once, shared) = (steps(0.0, "once"), steps(0.5, "shared"));
+    assert!(shared > once, "{shared} steps at share 0.5, {once} at 0");
+}
+
 /// Synthetic ReachRight (3 cases) and PeelRight datasets (`gcda_data::synth`, fast to build)
 /// exercise the NSC, case-classifier and per-case local paths.
 fn synthetic(dir: &Path, subtask: SubtaskId, n: u64) -> PathBuf {

@@ -88,7 +88,7 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
     }
 }
 
-/// Value parser of `--gaze-global-share`: a share in [0, [`gcda_train::MAX_GAZE_GLOBAL_SHARE`]]
+/// Value parser of `--gaze-global-share` and `--local-beside-share`: a share in [0, [`gcda_train::MAX_GAZE_GLOBAL_SHARE`]]
 /// (a share of 1 would repeat the global-phase frames without end).
 pub fn parse_share(s: &str) -> Result<f32, String> {
     let max = gcda_train::MAX_GAZE_GLOBAL_SHARE;

@@ -132,6 +132,12 @@ pub struct TrainArgs {
     /// at the first frame, where the global network plans, is far from the target.
     #[arg(long, default_value_t = gcda_train::GAZE_GLOBAL_SHARE, value_parser = super::parse_share, allow_negative_numbers = true)]
     pub gaze_global_share: f32,
+    /// Share of the reactive local-action network's training frames whose hand is more than 10 mm
+    /// beside its goal, reached by repeating them; 0 (the paper) trains on every frame once. Once a
+    /// demonstrator's hand is over its target it only descends, closes and lifts, so most local
+    /// frames ask for no sideways motion and a network can learn to stand where the hand is.
+    #[arg(long, default_value_t = 0.0, value_parser = super::parse_share, allow_negative_numbers = true)]
+    pub local_beside_share: f32,
     /// Also feed the right wrist's force/torque to the local-action network (as the paper does
     /// for Peel*, where it is always on). Departs from the paper: for PickCoin, whose grasp
     /// starts when the fingers meet the table, a contact the F/T feels and the fovea hardly shows.
@@ -213,6 +219,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         },
         gaze_keypoint_loss: args.gaze_keypoint_loss,
         gaze_global_share: args.gaze_global_share,
+        local_beside_share: args.local_beside_share,
         local_force_torque: args.local_force_torque,
     };
     // Options first (cheap), then the datasets' checksums, then the decode.
