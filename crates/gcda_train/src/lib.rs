@@ -36,8 +36,8 @@ pub use error::TrainError;
 pub use fit::LrDecay;
 pub use metrics::{MetricRow, MetricsLog};
 pub use run::{
-    GAZE_GLOBAL_SHARE, MAX_GAZE_GLOBAL_SHARE, NetworkKind, Schedule, TrainOptions, TrainSummary,
-    check_options, train,
+    GAZE_GLOBAL_SHARE, MAX_REPEAT_SHARE, NetworkKind, Schedule, TrainOptions, TrainSummary, check_options,
+    train,
 };
 pub use rundir::{RunDir, RunManifest, dataset_fingerprint};
 pub use split::EpisodeSplit;

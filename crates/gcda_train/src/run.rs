@@ -93,10 +93,11 @@ impl std::str::FromStr for NetworkKind {
 }
 
 /// [`TrainOptions::gaze_global_share`]'s default: half of the gaze predictor's training frames
-/// from the global phase. Measured on PickCoin (1,500 demonstrations, the PyTorch twin of the
-/// predictor, 15,000 steps; docs/benchmarks.md): on every frame once the predictor's first-frame
-/// error stays at the constant predictor's (21.5 px against 22.2) while its all-frames error falls
-/// to 10.2; with half of each batch from the global phase the first frame falls too.
+/// from the global phase. Measured on PickCoin (1,500 demonstrations, docs/benchmarks.md): on
+/// every frame once the predictor's first-frame error stays above the constant predictor's while
+/// its all-frames error falls (gcda: 27.7 against 20.6 px, 11.3 over all frames); with half from
+/// the global phase and the images unerased ([`crate::AugmentConfig::erase_gaze`]) it is 10.7 px
+/// at the first frame and 9.0 over all frames. The PyTorch twin agrees (19.0 against 12.2 px).
 pub const GAZE_GLOBAL_SHARE: f32 = 0.5;
 
 /// A local-phase frame whose acting hand is farther than this beside its goal (horizontally) asks
@@ -105,7 +106,7 @@ const BESIDE_M: f64 = 0.010;
 
 /// The largest [`TrainOptions::gaze_global_share`] and [`TrainOptions::local_beside_share`] (at a
 /// share near 1 the repeated frames would be repeated without bound).
-pub const MAX_GAZE_GLOBAL_SHARE: f32 = 0.9;
+pub const MAX_REPEAT_SHARE: f32 = 0.9;
 
 /// `items` with the items that `is_global` picks repeated until they are `share` of the whole
 /// (rounded; each repeated the same number of times, the first ones once more for the rest).
@@ -115,7 +116,7 @@ fn with_share(items: Vec<Item>, is_global: impl Fn(&Item) -> bool, share: f32) -
     if share <= 0.0 || global.is_empty() || local.is_empty() {
         return items;
     }
-    let share = f64::from(share.min(MAX_GAZE_GLOBAL_SHARE));
+    let share = f64::from(share.min(MAX_REPEAT_SHARE));
     let want = (share / (1.0 - share) * local.len() as f64).round() as usize;
     if want <= global.len() {
         return items;
@@ -554,10 +555,10 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
         ("gaze_global_share", opts.gaze_global_share),
         ("local_beside_share", opts.local_beside_share),
     ] {
-        if !(0.0..=MAX_GAZE_GLOBAL_SHARE).contains(&share) {
+        if !(0.0..=MAX_REPEAT_SHARE).contains(&share) {
             return Err(config_error(
                 field,
-                format!("{share} is not a share in [0, {MAX_GAZE_GLOBAL_SHARE}]"),
+                format!("{share} is not a share in [0, {MAX_REPEAT_SHARE}]"),
             ));
         }
     }

@@ -88,10 +88,10 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
     }
 }
 
-/// Value parser of `--gaze-global-share` and `--local-beside-share`: a share in [0, [`gcda_train::MAX_GAZE_GLOBAL_SHARE`]]
-/// (a share of 1 would repeat the global-phase frames without end).
+/// Value parser of `--gaze-global-share` and `--local-beside-share`: a share in
+/// [0, [`gcda_train::MAX_REPEAT_SHARE`]] (a share of 1 would repeat frames without end).
 pub fn parse_share(s: &str) -> Result<f32, String> {
-    let max = gcda_train::MAX_GAZE_GLOBAL_SHARE;
+    let max = gcda_train::MAX_REPEAT_SHARE;
     match s.parse::<f32>() {
         Ok(v) if (0.0..=max).contains(&v) => Ok(v),
         Ok(v) => Err(format!("{} is not a share in [0, {max}]", shown(v.into()))),
