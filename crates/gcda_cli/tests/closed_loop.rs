@@ -357,6 +357,55 @@ fn gaze_evaluation_reports(dir: &Path, run: &Path) {
     assert!(report.contains("| 2 | novel | 1 |"), "{report}");
     let png = std::fs::read(out.join("gaze.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG"), "gaze.png is a PNG");
+
+    // A run that holds the gaze predictor alone (`gcda train --only gaze`) is evaluated too, and
+    // still refused where a whole policy is needed.
+    let alone = dir.join("gaze-alone");
+    copy_dir(run, &alone);
+    let policy = alone.join("policy.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&policy).unwrap()).unwrap();
+    v["networks"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|n| n["role"] == "gaze");
+    std::fs::write(&policy, v.to_string()).unwrap();
+    let out_alone = dir.join("gaze-eval-alone");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
+        .args([
+            "eval",
+            "gaze",
+            "--scenes",
+            "1",
+            "--distractors",
+            "0",
+            "--no-backdrops",
+        ])
+        .arg("--models")
+        .arg(&alone)
+        .arg("--out")
+        .arg(&out_alone)
+        .output()
+        .unwrap();
+    let (ok, text) = outcome(&o);
+    assert!(ok, "{text}");
+    assert!(out_alone.join("gaze.json").is_file());
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
+        .args([
+            "run",
+            "--task",
+            "pick-coin",
+            "--sim",
+            "--trials",
+            "1",
+            "--max-steps",
+            "2",
+        ])
+        .arg("--models")
+        .arg(&alone)
+        .output()
+        .unwrap();
+    let (ok, text) = outcome(&o);
+    assert!(!ok && text.contains("needs a"), "{text}");
 }
 
 /// `gcda eval ablation` at a small size: one evaluated cell, one cell without a run. A second

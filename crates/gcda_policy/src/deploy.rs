@@ -222,6 +222,20 @@ fn action_of(xs: &[f32]) -> Action {
 impl TrainedPolicy {
     /// Loads the run directory `run` (one subtask's `gcda train` output) on `device`.
     pub fn load(run: &Path, device: &Device) -> Result<Self, LoadError> {
+        Self::load_networks(run, device, true)
+    }
+
+    /// [`Self::load_for`] of a run that may hold the gaze predictor alone (`gcda train --only
+    /// gaze`): what evaluating a gaze predictor needs. Every network it holds is checked as
+    /// [`Self::load_for`] checks it; the policy is not for running a subtask.
+    pub fn load_gaze_for(run: &Path, preset: &VisionPreset, device: &Device) -> Result<Self, LoadError> {
+        let p = Self::load_networks(run, device, false)?;
+        p.check_preset(run, preset)
+    }
+
+    /// Loads `run`'s networks; with `complete`, refuses a run that lacks a network its subtask
+    /// needs (the gaze predictor is always needed).
+    fn load_networks(run: &Path, device: &Device, complete: bool) -> Result<Self, LoadError> {
         let manifest: PolicyManifest = read_json(&run.join(POLICY_FILE))?;
         let norms_path = run.join(NORMALIZERS_FILE);
         let norms: Normalizers = read_json(&norms_path)?;
@@ -295,6 +309,9 @@ impl TrainedPolicy {
                 ),
             ));
         }
+        if !complete {
+            return Ok(p);
+        }
         if spec.has_global() && p.global.is_none() {
             return Err(missing("global-action"));
         }
@@ -315,7 +332,12 @@ impl TrainedPolicy {
     /// cannot run at `paper`. The error names the run directory, the preset it was trained at
     /// (from its `manifest.json`) and the one asked for.
     pub fn load_for(run: &Path, preset: &VisionPreset, device: &Device) -> Result<Self, LoadError> {
-        let p = Self::load(run, device)?;
+        Self::load(run, device)?.check_preset(run, preset)
+    }
+
+    /// `self` (loaded from `run`) if its networks fit `preset`'s image sizes ([`Self::load_for`]).
+    fn check_preset(self, run: &Path, preset: &VisionPreset) -> Result<Self, LoadError> {
+        let p = self;
         if let Some(detail) = p.preset_mismatch(preset) {
             let trained = trained_preset(run);
             // A manifest that names the asked-for preset while a checkpoint disagrees with it

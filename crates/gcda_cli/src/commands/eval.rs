@@ -47,7 +47,8 @@ pub enum EvalCommand {
 /// Arguments of `gcda eval gaze`.
 #[derive(Debug, Args)]
 pub struct GazeArgs {
-    /// A trained run (`gcda train --out`); its subtask's gaze predictor is evaluated.
+    /// A trained run (`gcda train --out`, `--only gaze` is enough); its subtask's gaze predictor is
+    /// evaluated.
     #[arg(long)]
     pub models: PathBuf,
     /// Report folder: `report.md`, `gaze.png`, `gaze.json`.
@@ -140,8 +141,10 @@ fn gaze(args: &GazeArgs) -> anyhow::Result<ExitCode> {
     super::check_output_path("--out", &args.out, super::OutputKind::Dir)?;
     let preset = args.preset.preset();
     let device = gcda_nn::cpu_device();
-    let mut provider = TrainedProvider::load_for(std::slice::from_ref(&args.models), &preset, &device)
-        .context("loading the trained run")?;
+    // A gaze predictor trained alone (`gcda train --only gaze`) is enough.
+    let policy =
+        TrainedPolicy::load_gaze_for(&args.models, &preset, &device).context("loading the trained run")?;
+    let mut provider = TrainedProvider::from_policies(vec![policy]);
     let Some(&subtask) = provider.subtasks().first() else {
         bail!("--models {}: the run has no subtask", args.models.display());
     };
