@@ -132,6 +132,31 @@ fn length_mm(o: &[f64; 3]) -> f64 {
     o.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
+/// The column of `arm`'s first value (its x) in a row of `d` columns: a 20-d state (left arm
+/// 0..10, right 10..20) or a 14-d action (left 0..7, right 7..14).
+pub(crate) fn arm_column(arm: ArmSide, d: usize) -> usize {
+    match arm {
+        ArmSide::Left => 0,
+        ArmSide::Right => d / 2,
+    }
+}
+
+/// Per row, `arm`'s position (world x, y, z) of normalised rows of `d` columns, millimetres.
+fn arm_positions_mm(
+    rows: &[f32],
+    norm: &gcda_nn::norm::Normalizer,
+    d: usize,
+    arm: ArmSide,
+) -> Result<Vec<[f64; 3]>> {
+    let at = arm_column(arm, d);
+    rows.chunks(d)
+        .map(|r| {
+            let r = norm.denormalize_row(r).map_err(nn)?;
+            Ok(std::array::from_fn(|k| f64::from(r[at + k]) * 1000.0))
+        })
+        .collect()
+}
+
 /// Per row, prediction minus target of `arm`'s position (world x, y, z), millimetres.
 fn arm_offsets_mm(
     pred: &[f32],
@@ -140,10 +165,7 @@ fn arm_offsets_mm(
     d: usize,
     arm: ArmSide,
 ) -> Result<Vec<[f64; 3]>> {
-    let at = match arm {
-        ArmSide::Left => 0,
-        ArmSide::Right => d / 2,
-    };
+    let at = arm_column(arm, d);
     pred.chunks(d)
         .zip(target.chunks(d))
         .map(|(p, t)| {
@@ -512,9 +534,11 @@ impl LocalJob {
     }
 }
 
-/// A local-phase frame whose hand is farther than this beside its goal (sideways, mm) counts in the
-/// local network's `goal_error_xy_beside_mm`: whether it reads an offset it must correct.
-const BESIDE_MM: f64 = 10.0;
+/// A local-phase frame whose hand is farther than this beside its goal (sideways, mm) asks for a
+/// sideways correction: it counts in the local network's `goal_error_xy_beside_mm` (whether it
+/// reads an offset it must correct) and is what [`crate::TrainOptions::local_beside_share`]
+/// repeats.
+pub(crate) const BESIDE_MM: f64 = 10.0;
 
 impl Job for LocalJob {
     type Model = LocalActionNet;
@@ -552,14 +576,16 @@ impl Job for LocalJob {
                 let constant = vec![0.0; g.len()];
                 let ours = arm_offsets_mm(&g, &b.relative_goal, norm, 20, self.arm)?;
                 let base = arm_offsets_mm(&constant, &b.relative_goal, norm, 20, self.arm)?;
-                for (o, c) in ours.iter().zip(&base) {
+                // The recorded relative goal itself: how far the hand is from its goal.
+                let truth = arm_positions_mm(&b.relative_goal, norm, 20, self.arm)?;
+                for ((o, c), r) in ours.iter().zip(&base).zip(&truth) {
                     m.add("goal_error_mm", length_mm(o), 1.0);
                     m.add("goal_error_xy_mm", o[0].hypot(o[1]), 1.0);
                     m.add("baseline_goal_error_mm", length_mm(c), 1.0);
                     m.add("baseline_goal_error_xy_mm", c[0].hypot(c[1]), 1.0);
                     // The frames that ask for a sideways correction (the hand more than
                     // BESIDE_MM beside its goal): a quarter of PickCoin's, most of a failing trial.
-                    if c[0].hypot(c[1]) > BESIDE_MM {
+                    if r[0].hypot(r[1]) > BESIDE_MM {
                         m.add("goal_error_xy_beside_mm", o[0].hypot(o[1]), 1.0);
                         m.add("baseline_goal_error_xy_beside_mm", c[0].hypot(c[1]), 1.0);
                     }

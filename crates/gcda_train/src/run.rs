@@ -100,10 +100,6 @@ impl std::str::FromStr for NetworkKind {
 /// at the first frame and 9.0 over all frames. The PyTorch twin agrees (19.0 against 12.2 px).
 pub const GAZE_GLOBAL_SHARE: f32 = 0.5;
 
-/// A local-phase frame whose acting hand is farther than this beside its goal (horizontally) asks
-/// for a sideways correction ([`TrainOptions::local_beside_share`]).
-const BESIDE_M: f64 = 0.010;
-
 /// The largest [`TrainOptions::gaze_global_share`] and [`TrainOptions::local_beside_share`] (at a
 /// share near 1 the repeated frames would be repeated without bound).
 pub const MAX_REPEAT_SHARE: f32 = 0.9;
@@ -112,12 +108,13 @@ pub const MAX_REPEAT_SHARE: f32 = 0.9;
 /// (rounded; each repeated the same number of times, the first ones once more for the rest).
 /// Unchanged where they already are, where `share` is 0, or where either kind is absent.
 fn with_share(items: Vec<Item>, is_global: impl Fn(&Item) -> bool, share: f32) -> Vec<Item> {
-    let (global, local): (Vec<Item>, Vec<Item>) = items.iter().partition(|it| is_global(it));
-    if share <= 0.0 || global.is_empty() || local.is_empty() {
+    let global: Vec<Item> = items.iter().filter(|it| is_global(it)).copied().collect();
+    let others = items.len() - global.len();
+    if share <= 0.0 || global.is_empty() || others == 0 {
         return items;
     }
     let share = f64::from(share.min(MAX_REPEAT_SHARE));
-    let want = (share / (1.0 - share) * local.len() as f64).round() as usize;
+    let want = (share / (1.0 - share) * others as f64).round() as usize;
     if want <= global.len() {
         return items;
     }
@@ -1209,11 +1206,11 @@ impl Planner<'_> {
             .then_some(0)
         };
         let (train, val) = self.both(&keep);
-        // The acting arm's horizontal distance from its goal (metres), from the raw states.
-        let k = 10 * usize::from(self.arm == gcda_types::ArmSide::Right);
+        // The acting arm's horizontal distance from its goal, from the raw states (metres).
+        let k = crate::jobs::arm_column(self.arm, 20);
         let beside = |it: &Item| {
             let (s, g) = (&data.samples[it.index].state, data.goal(it.index));
-            f64::from((g[k] - s[k]).hypot(g[k + 1] - s[k + 1])) > BESIDE_M
+            1000.0 * f64::from((g[k] - s[k]).hypot(g[k + 1] - s[k + 1])) > crate::jobs::BESIDE_MM
         };
         let train = match cfg {
             LocalNetConfig::Reactive(_) => with_share(train, beside, self.opts.local_beside_share),
