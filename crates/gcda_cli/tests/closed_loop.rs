@@ -317,22 +317,26 @@ fn outcome(o: &std::process::Output) -> (bool, String) {
 /// hold is refused before anything runs.
 fn gaze_evaluation_reports(dir: &Path, run: &Path) {
     let out = dir.join("gaze-eval");
-    let gcda = |extra: &[&str]| {
+    let eval_gaze = |models: &Path, out: &Path, extra: &[&str]| {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
             .args(["eval", "gaze", "--scenes", "1"])
             .arg("--models")
-            .arg(run)
+            .arg(models)
             .arg("--out")
-            .arg(&out)
+            .arg(out)
             .args(extra)
             .output()
             .unwrap();
         outcome(&o)
     };
-    let (ok, text) = gcda(&["--distractors", "9"]);
+    let (ok, text) = eval_gaze(run, &out, &["--distractors", "9"]);
     assert!(!ok && text.contains("at most 7"), "{text}");
     assert!(!out.exists());
-    let (ok, text) = gcda(&["--distractors", "0,2", "--backdrop-distractors", "2"]);
+    let (ok, text) = eval_gaze(
+        run,
+        &out,
+        &["--distractors", "0,2", "--backdrop-distractors", "2"],
+    );
     assert!(ok, "{text}");
     let conds: Vec<serde_json::Value> =
         serde_json::from_slice(&std::fs::read(out.join("gaze.json")).unwrap()).unwrap();
@@ -370,23 +374,7 @@ fn gaze_evaluation_reports(dir: &Path, run: &Path) {
         .retain(|n| n["role"] == "gaze");
     std::fs::write(&policy, v.to_string()).unwrap();
     let out_alone = dir.join("gaze-eval-alone");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))
-        .args([
-            "eval",
-            "gaze",
-            "--scenes",
-            "1",
-            "--distractors",
-            "0",
-            "--no-backdrops",
-        ])
-        .arg("--models")
-        .arg(&alone)
-        .arg("--out")
-        .arg(&out_alone)
-        .output()
-        .unwrap();
-    let (ok, text) = outcome(&o);
+    let (ok, text) = eval_gaze(&alone, &out_alone, &["--distractors", "0", "--no-backdrops"]);
     assert!(ok, "{text}");
     assert!(out_alone.join("gaze.json").is_file());
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_gcda"))

@@ -337,8 +337,7 @@ impl TrainedPolicy {
 
     /// `self` (loaded from `run`) if its networks fit `preset`'s image sizes ([`Self::load_for`]).
     fn check_preset(self, run: &Path, preset: &VisionPreset) -> Result<Self, LoadError> {
-        let p = self;
-        if let Some(detail) = p.preset_mismatch(preset) {
+        if let Some(detail) = self.preset_mismatch(preset) {
             let trained = trained_preset(run);
             // A manifest that names the asked-for preset while a checkpoint disagrees with it
             // means a checkpoint does not belong to this run.
@@ -354,7 +353,7 @@ impl TrainedPolicy {
             };
             return Err(load_err(run, message));
         }
-        Ok(p)
+        Ok(self)
     }
 
     /// The first image size a network expects that `preset` does not give it, as text.

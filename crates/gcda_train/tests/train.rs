@@ -271,14 +271,20 @@ fn clear_errors() {
     assert!(e.contains("nope"), "{e}");
 }
 
+/// Optimizer steps of one epoch of network `net` on the fixture, with `set` applied to the options.
+fn steps_with(out: &Path, net: NetworkKind, set: impl FnOnce(&mut TrainOptions)) -> u64 {
+    let mut o = options(out, &[net], 1);
+    set(&mut o);
+    train(&o).unwrap().networks[0].state.steps
+}
+
 #[test]
 fn the_gaze_predictor_sees_the_global_phase_at_its_share() {
     let tmp = tempfile::tempdir().unwrap();
     let steps = |share: f32, name: &str| {
-        let mut o = options(&tmp.path().join(name), &[NetworkKind::Gaze], 1);
-        o.gaze_global_share = share;
-        let s = train(&o).unwrap();
-        s.networks[0].state.steps
+        steps_with(&tmp.path().join(name), NetworkKind::Gaze, |o| {
+            o.gaze_global_share = share
+        })
     };
     // GraspNeck's fixture: the local phase is most of each episode, so half of the frames from
     // the global phase means more items per epoch; 0 is every frame once.
@@ -297,10 +303,9 @@ fn the_gaze_predictor_sees_the_global_phase_at_its_share() {
 fn the_local_network_sees_its_corrections_at_their_share() {
     let tmp = tempfile::tempdir().unwrap();
     let steps = |share: f32, name: &str| {
-        let mut o = options(&tmp.path().join(name), &[NetworkKind::Local], 1);
-        o.local_beside_share = share;
-        let s = train(&o).unwrap();
-        s.networks[0].state.steps
+        steps_with(&tmp.path().join(name), NetworkKind::Local, |o| {
+            o.local_beside_share = share
+        })
     };
     // GraspNeck's fixture: few local frames have the hand more than 10 mm beside its goal.
     let (once, shared) = (steps(0.0, "once"), steps(0.5, "shared"));

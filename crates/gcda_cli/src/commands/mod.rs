@@ -79,37 +79,31 @@ pub fn parse_non_negative_f32(s: &str) -> Result<f32, String> {
     }
 }
 
-/// Value parser of a probability (`--erase-prob`): a number in [0, 1].
-pub fn parse_probability(s: &str) -> Result<f32, String> {
+/// `s` as a number in `range`, or the message "VALUE is not WHAT" (`what` names the range).
+fn parse_f32_in(s: &str, range: std::ops::RangeInclusive<f32>, what: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{} is not a probability in [0, 1]", shown(v.into()))),
+        Ok(v) if range.contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{} is not {what}", shown(v.into()))),
         Err(e) => Err(format!("not a number: {e}")),
     }
+}
+
+/// Value parser of a probability (`--erase-prob`): a number in [0, 1].
+pub fn parse_probability(s: &str) -> Result<f32, String> {
+    parse_f32_in(s, 0.0..=1.0, "a probability in [0, 1]")
 }
 
 /// Value parser of `--gaze-global-share` and `--local-beside-share`: a share in
 /// [0, [`gcda_train::MAX_REPEAT_SHARE`]] (a share of 1 would repeat frames without end).
 pub fn parse_share(s: &str) -> Result<f32, String> {
     let max = gcda_train::MAX_REPEAT_SHARE;
-    match s.parse::<f32>() {
-        Ok(v) if (0.0..=max).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{} is not a share in [0, {max}]", shown(v.into()))),
-        Err(e) => Err(format!("not a number: {e}")),
-    }
+    parse_f32_in(s, 0.0..=max, &format!("a share in [0, {max}]"))
 }
 
 /// Value parser of `--hue-jitter`: a hue shift in [0, 0.5] turns (half the colour circle either
 /// way is every hue).
 pub fn parse_hue(s: &str) -> Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if (0.0..=0.5).contains(&v) => Ok(v),
-        Ok(v) => Err(format!(
-            "{} is not a hue shift in [0, 0.5] turns",
-            shown(v.into())
-        )),
-        Err(e) => Err(format!("not a number: {e}")),
-    }
+    parse_f32_in(s, 0.0..=0.5, "a hue shift in [0, 0.5] turns")
 }
 
 /// The first entry of a list option that an earlier entry repeats (`--subtasks a,a`).
