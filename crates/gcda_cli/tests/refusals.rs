@@ -334,6 +334,14 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--aim-error-mm", "at most 100"],
         ),
         (
+            [&banana_collect("peel-neck")[..], &["--uncorrected-ticks", "4"]].concat(),
+            &["--uncorrected-ticks", "pick-coin and grasp-neck", "`peel-neck`"],
+        ),
+        (
+            [&collect[..], &["--episodes", "1", "--uncorrected-ticks", "11"]].concat(),
+            &["--uncorrected-ticks 11", "at most 10"],
+        ),
+        (
             [&train[..], &["--crop-shift-px", "nan"]].concat(),
             &["--crop-shift-px", "at least 0"],
         ),

@@ -2,7 +2,8 @@
 //! and hand the [`Episode`] to a caller-supplied sink (`gcda sim collect` passes the dataset writer).
 //!
 //! Each frame holds the global stereo image, the foveated stereo window at the recorded gaze,
-//! the executed state `s_t`, `a_t = s_{t+1} - s_t` (zero on the last frame), the gaze, the
+//! the executed state `s_t`, `a_t = s_{t+1} - s_t` (zero on the last frame; the expert's command
+//! minus `s_t` on the uncorrected ticks of [`CollectConfig::uncorrected_ticks`]), the gaze, the
 //! right-wrist F/T and the geometric global/local label. Labels follow the paper's criteria
 //! (Appendix "Boundaries between global/local actions"): for GraspNeck, Reach* and PickCoin a
 //! step is local once the effective end-effector's tool-centre point, projected into the left
@@ -19,9 +20,10 @@ use crate::tasks::{self, TaskConfig};
 use crate::world::World;
 use gcda_data::{Episode, EpisodeMeta, Frame};
 use gcda_types::{
-    Action, ActionTypeLabel, AnnotationProvenance, ArmSide, BoundaryCriterion, Gaze, RgbImage, StereoImage,
-    SubtaskId, TaskId, VisionPreset,
+    Action, ActionTypeLabel, AnnotationProvenance, ArmSide, ArmState, BoundaryCriterion, Gaze, RgbImage,
+    StereoImage, SubtaskId, TaskId, VisionPreset,
 };
+use rand::Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -38,6 +40,17 @@ pub struct CollectConfig {
     pub images: bool,
     /// Raw pixels recorded around the fovea crop on every side (`gcda_data::GcdaMeta::fovea_margin`).
     pub fovea_margin: u32,
+    /// Corrective demonstrations (DART-like, not in the paper; 0: the paper's demonstrations).
+    /// In each episode the first `m` ticks of the expert's reactive phase, `m` drawn uniformly
+    /// from `0..=uncorrected_ticks`, are executed without the horizontal part of the effective
+    /// arm's command: the hand descends as a learned local network does that does not correct
+    /// sideways (the closed-loop failure of PickCoin and GraspNeck), and reaches states beside its
+    /// target near it that the expert alone never visits. Those frames are labelled with the
+    /// expert's command from the state reached (`action` = commanded minus measured, not the
+    /// step taken), so they teach the correction; then the expert takes over and finishes, so the
+    /// goal state and every relative goal are the expert's. Only experts whose reactive phase is
+    /// a feedback law ([`crate::tasks::Expert::reactive`]: PickCoin, GraspNeck) are perturbed.
+    pub uncorrected_ticks: usize,
 }
 
 impl CollectConfig {
@@ -51,6 +64,7 @@ impl CollectConfig {
             eye: EyeTrackerConfig::default(),
             images: true,
             fovea_margin: 0,
+            uncorrected_ticks: 0,
         }
     }
 
@@ -82,6 +96,9 @@ impl CollectConfig {
         .chain(
             (t.aim_error_m != tasks::DEFAULT_AIM_ERROR_M)
                 .then(|| ("aim-error-mm", format!("{}", t.aim_error_m * 1000.0))),
+        )
+        .chain(
+            (self.uncorrected_ticks != 0).then(|| ("uncorrected-ticks", self.uncorrected_ticks.to_string())),
         )
         .map(|(k, v)| (k.to_string(), v))
         .collect()
@@ -197,6 +214,12 @@ pub fn run_episode(
     let mut eye = EyeTracker::new(cfg.eye, crate::seeds::Salt::EyeTracker.of(seed));
     let mut frames: Vec<Frame> = Vec::new();
     let mut flags = Vec::new();
+    // Frames whose action is the expert's command, not the step taken (uncorrected ticks).
+    let mut commanded = Vec::new();
+    let mut uncorrected = match cfg.uncorrected_ticks {
+        0 => 0,
+        n => crate::seeds::Salt::Uncorrected.rng(seed).random_range(0..=n),
+    };
     let mut refused_ticks = 0;
     let world = &mut setup.world;
     for t in 0..=cfg.task.max_ticks {
@@ -228,11 +251,26 @@ pub fn run_episode(
             BoundaryCriterion::NeckOpened => tasks::peel_neck::neck_opened(world),
             BoundaryCriterion::None => false,
         });
+        let state = world.state();
+        let mut targets = cmd.targets;
+        let label = (uncorrected > 0 && setup.expert.reactive()).then(|| {
+            uncorrected -= 1;
+            let intended = targets.map(|_, t| ArmState {
+                pose: t.pose,
+                gripper: t.gripper,
+            });
+            let hand = world.tool_pose(setup.effective_arm).position_m;
+            let arm = targets.get_mut(setup.effective_arm);
+            arm.pose.position_m[0] = hand[0];
+            arm.pose.position_m[1] = hand[1];
+            Action::between(&state, &intended)
+        });
+        commanded.push(label.is_some());
         frames.push(Frame {
             images,
             fovea,
-            state: world.state(),
-            action: Action::between(&world.state(), &world.state()),
+            state,
+            action: label.unwrap_or_else(|| Action::between(&state, &state)),
             gaze,
             force_torque: world.force_torque(),
             action_type: ActionTypeLabel::Unlabelled,
@@ -247,12 +285,14 @@ pub fn run_episode(
             });
         }
         // A refused tick is recorded as it happened: the robot held, the action is ~0.
-        if tasks::teleop::step_or_hold(world, &cmd.targets)? {
+        if tasks::teleop::step_or_hold(world, &targets)? {
             refused_ticks += 1;
         }
     }
     for t in 0..frames.len().saturating_sub(1) {
-        frames[t].action = Action::between(&frames[t].state, &frames[t + 1].state);
+        if !commanded[t] {
+            frames[t].action = Action::between(&frames[t].state, &frames[t + 1].state);
+        }
     }
     let labels = label_steps(spec.boundary, &flags);
     for (f, l) in frames.iter_mut().zip(labels) {

@@ -73,6 +73,8 @@ pub(crate) enum Salt {
     // Collection.
     /// The synthetic eye tracker of an episode (`collect::run_episode`).
     EyeTracker = 0xe7e_7ac4,
+    /// How many of an episode's reactive ticks go uncorrected (`CollectConfig::uncorrected_ticks`).
+    Uncorrected = 0x0c0_44ec7,
 }
 
 impl Salt {

@@ -180,6 +180,13 @@ impl ExpertCommand {
 pub trait Expert: Send {
     /// The command for the current tick.
     fn step(&mut self, world: &World) -> ExpertCommand;
+
+    /// Whether the next [`Expert::step`] is a closed-loop correction from the state the world is
+    /// in (the reactive, local phase), so that its command is the right label for any state
+    /// reached there, also one the expert did not lead to (`CollectConfig::uncorrected_ticks`).
+    fn reactive(&self) -> bool {
+        false
+    }
 }
 
 /// A subtask ready to run: the world in its start state and the expert.

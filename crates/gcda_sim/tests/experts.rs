@@ -208,6 +208,83 @@ fn sink_errors_stop_the_collection() {
     );
 }
 
+/// Twelve PickCoin episodes (seed 77, no images) whose operator aims up to `aim_m` beside the
+/// coin, with `uncorrected_ticks`, each with the hand's position at its goal frame.
+fn coin_episodes(
+    aim_m: f32,
+    uncorrected_ticks: usize,
+) -> Result<Vec<(gcda_sim::collect::EpisodeOutcome, [f32; 3])>, gcda_sim::SimError> {
+    let mut cfg = no_images();
+    cfg.task.aim_error_m = aim_m;
+    cfg.uncorrected_ticks = uncorrected_ticks;
+    (0..12)
+        .map(|i| {
+            let o = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, episode_seed(77, i), &cfg)?;
+            let grasp = o.episode.frames[o.episode.meta.goal_frame]
+                .state
+                .right
+                .pose
+                .position_m;
+            Ok((o, grasp))
+        })
+        .collect()
+}
+
+/// Corrective demonstrations (`uncorrected_ticks`): the hand descends beside the coin for a few
+/// reactive ticks, those frames are labelled with the operator's correction towards the coin
+/// (not with the step taken), and the operator still picks the coin.
+#[test]
+fn uncorrected_ticks_reach_states_beside_the_coin_labelled_with_the_correction() {
+    // Over 12 episodes: the mean sideways distance from the grasp while the hand is less than
+    // 25 mm above it, the frames labelled with the command, and the successes.
+    let run = |ticks: usize| {
+        let (mut beside, mut near, mut labelled, mut ok) = (0f32, 0, 0, 0);
+        let (mut towards, mut away) = (0, 0);
+        for (o, grasp) in coin_episodes(0.03, ticks).unwrap() {
+            ok += usize::from(o.score > 0.5);
+            let frames = &o.episode.frames;
+            for (t, f) in frames.iter().enumerate().take(frames.len() - 1) {
+                let p = f.state.right.pose.position_m;
+                let side = [grasp[0] - p[0], grasp[1] - p[1]];
+                let dist = side[0].hypot(side[1]);
+                if p[2] - grasp[2] < 0.025 {
+                    beside += dist;
+                    near += 1;
+                }
+                let step = gcda_types::Action::between(&f.state, &frames[t + 1].state);
+                if f.action != step {
+                    labelled += 1;
+                    // The label moves the hand towards the grasp where it stands beside it (the
+                    // operator corrects towards where the coin is now; a descent beside the
+                    // coin can push it, so not every label points at the final grasp).
+                    let a = f.action.right.delta_position_m;
+                    if dist > 0.005 {
+                        if a[0] * side[0] + a[1] * side[1] > 0.0 {
+                            towards += 1;
+                        } else {
+                            away += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            towards >= 9 * away,
+            "labels towards the grasp: {towards}, away: {away}"
+        );
+        (beside / near as f32, labelled, ok)
+    };
+    let (plain_beside, plain_labelled, plain_ok) = run(0);
+    let (beside, labelled, ok) = run(8);
+    assert_eq!(plain_labelled, 0);
+    assert!(labelled >= 12, "{labelled} labelled frames");
+    assert!(
+        beside > plain_beside + 0.005,
+        "beside the coin near the table: {beside} m against {plain_beside} m"
+    );
+    assert!(plain_ok >= 11 && ok >= 10, "{plain_ok}/12, {ok}/12");
+}
+
 /// The PickCoin operator's aim error: by default its global motion ends within millimetres of the
 /// coin; `aim_error_m` makes it arrive centimetres beside it, and the reactive phase still
 /// corrects the hand onto the coin.
@@ -216,14 +293,10 @@ fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
     // Mean lateral distance from the grasp of the hand's first position within 5 cm of the table
     // (the aim lies 3.5-7 cm above it), and the successes, over 12 episodes.
     let spread = |aim_m: f32| {
-        let mut cfg = no_images();
-        cfg.task.aim_error_m = aim_m;
         let (mut sum, mut ok) = (0f32, 0);
-        for i in 0..12 {
-            let o = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, episode_seed(77, i), &cfg).unwrap();
+        for (o, grasp) in coin_episodes(aim_m, 0).unwrap() {
             ok += usize::from(o.score > 0.5);
             let frames = &o.episode.frames;
-            let grasp = frames[o.episode.meta.goal_frame].state.right.pose.position_m;
             let at = frames
                 .iter()
                 .map(|f| f.state.right.pose.position_m)

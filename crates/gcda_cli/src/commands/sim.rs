@@ -13,6 +13,9 @@ use std::process::ExitCode;
 /// The largest `--aim-error-mm`.
 const MAX_AIM_ERROR_MM: f32 = 100.0;
 
+/// The most uncorrected reactive ticks a collection may ask for (`--uncorrected-ticks`).
+const MAX_UNCORRECTED_TICKS: usize = 10;
+
 /// Arguments of `gcda sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -91,6 +94,13 @@ pub enum SimCommand {
         /// correct sideways: docs/benchmarks.md). [default: 6; at most 100]
         #[arg(long, value_parser = super::parse_positive_f32)]
         aim_error_mm: Option<f32>,
+        /// PickCoin and GraspNeck: corrective demonstrations (DART-like; not in the paper). In
+        /// each episode up to this many ticks (uniform from 0) of the operator's reactive phase
+        /// move the hand without its sideways correction, as a local network that does not
+        /// correct does, and are labelled with the operator's command from where the hand is;
+        /// then the operator corrects and finishes. 0: the paper's demonstrations. [at most 10]
+        #[arg(long, default_value_t = 0)]
+        uncorrected_ticks: usize,
         /// Raw pixels recorded around the foveated crop on every side, so that training can move
         /// the crop the way the predicted gaze's error moves it at run time (`gcda train
         /// --crop-shift-px`). 0: the crop alone. Appending to a dataset needs its margin.
@@ -179,6 +189,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             banana_seed,
             distractors,
             aim_error_mm,
+            uncorrected_ticks,
             fovea_margin,
             scene,
         } => {
@@ -192,6 +203,16 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             if aim_error_mm.is_some() && !matches!(subtask, SubtaskId::PickCoin | SubtaskId::GraspNeck) {
                 bail!(
                     "--aim-error-mm: only the operators of pick-coin and grasp-neck aim beside their target, not `{subtask}`'s"
+                );
+            }
+            if *uncorrected_ticks > 0 && !matches!(subtask, SubtaskId::PickCoin | SubtaskId::GraspNeck) {
+                bail!(
+                    "--uncorrected-ticks: only the operators of pick-coin and grasp-neck correct by feedback in their reactive phase, not `{subtask}`'s"
+                );
+            }
+            if *uncorrected_ticks > MAX_UNCORRECTED_TICKS {
+                bail!(
+                    "--uncorrected-ticks {uncorrected_ticks}: at most {MAX_UNCORRECTED_TICKS} (the operator's reactive phase lasts at most 20 ticks and must keep time to correct)"
                 );
             }
             let vision = preset.preset();
@@ -217,6 +238,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<ExitCode> {
             }
             let mut cfg = CollectConfig::new(vision);
             cfg.fovea_margin = *fovea_margin;
+            cfg.uncorrected_ticks = *uncorrected_ticks;
             scene.apply(&mut cfg);
             cfg.task.case = case.case();
             cfg.task.banana_seed = *banana_seed;

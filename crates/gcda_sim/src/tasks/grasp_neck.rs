@@ -106,6 +106,11 @@ impl GraspNeckExpert {
 }
 
 impl Expert for GraspNeckExpert {
+    /// The local phase is a feedback law on the measured hand.
+    fn reactive(&self) -> bool {
+        matches!(self.phase, Phase::Local(_))
+    }
+
     fn step(&mut self, world: &World) -> ExpertCommand {
         let (tip, axis, neck_len) = Self::neck(world);
         let mut done = false;

@@ -74,6 +74,11 @@ struct PickCoinExpert {
 }
 
 impl Expert for PickCoinExpert {
+    /// The local phase is a feedback law on the measured hand.
+    fn reactive(&self) -> bool {
+        matches!(self.phase, Phase::Local(_))
+    }
+
     fn step(&mut self, world: &World) -> ExpertCommand {
         let coin = PickCoin.look_point(world).unwrap_or(Vector::ZERO);
         let mut done = false;

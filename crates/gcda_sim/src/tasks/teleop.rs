@@ -40,6 +40,10 @@ impl Expert for SpeedLimited {
         limit_command(world, &mut cmd.targets);
         cmd
     }
+
+    fn reactive(&self) -> bool {
+        self.0.reactive()
+    }
 }
 
 /// Whether the interface passes `pose` to arm `side` as it is: reachable, no joint turning more
