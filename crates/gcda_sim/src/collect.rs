@@ -259,7 +259,7 @@ pub fn run_episode(
                 pose: t.pose,
                 gripper: t.gripper,
             });
-            let hand = world.tool_pose(setup.effective_arm).position_m;
+            let hand = state.get(setup.effective_arm).pose.position_m;
             let arm = targets.get_mut(setup.effective_arm);
             arm.pose.position_m[0] = hand[0];
             arm.pose.position_m[1] = hand[1];

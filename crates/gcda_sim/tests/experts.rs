@@ -235,8 +235,10 @@ fn coin_episodes(
 /// (not with the step taken), and the operator still picks the coin.
 #[test]
 fn uncorrected_ticks_reach_states_beside_the_coin_labelled_with_the_correction() {
-    // Over 12 episodes: the mean sideways distance from the grasp while the hand is less than
-    // 25 mm above it, the frames labelled with the command, and the successes.
+    // Over 12 episodes: the mean sideways distance from the grasp (the goal frame's position: the
+    // hand lifted straight up from it) over the frames less than 25 mm above that goal, which are
+    // the local approach's lower part, the grasp and the lift; the frames labelled with the
+    // command; and the successes.
     let run = |ticks: usize| {
         let (mut beside, mut near, mut labelled, mut ok) = (0f32, 0, 0, 0);
         let (mut towards, mut away) = (0, 0);
