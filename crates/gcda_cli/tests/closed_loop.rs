@@ -472,6 +472,7 @@ fn coin_trials<'a>() -> TrialOptions<'a> {
         rrd: None,
         max_steps: 12,
         oracle_gaze: false,
+        expert_global: false,
         success_detector: false,
         controller: Default::default(),
         scene: Default::default(),

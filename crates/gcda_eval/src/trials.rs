@@ -42,6 +42,11 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`crate::oracle`]).
     pub oracle_gaze: bool,
+    /// Start each trial where the simulated operator's own global motion ends
+    /// ([`gcda_sim::world_after_expert_global`]; the first subtask only): a diagnostic that
+    /// measures the local action apart from the global network's plan. Scores measured this way
+    /// are never the method's.
+    pub expert_global: bool,
     /// The controller (its `max_steps` is the time limit of a subtask).
     pub controller: ControllerConfig,
     /// End a learned subtask as soon as the simulator's scorer counts it a success
@@ -199,6 +204,7 @@ pub fn closed_loop_trials(
         trace,
         record,
         oracle_gaze,
+        expert_global,
         controller,
         success_detector,
         scene: cfg,
@@ -264,7 +270,12 @@ pub fn closed_loop_trials(
     let mut successes = 0;
     for i in start..trials {
         let s = gcda_sim::collect::episode_seed(seed, i);
-        let world = gcda_sim::start_world(task, first, s, cfg).map_err(|source| EvalError::Setup {
+        let world = if expert_global {
+            gcda_sim::world_after_expert_global(task, first, s, cfg).map(|(w, _)| w)
+        } else {
+            gcda_sim::start_world(task, first, s, cfg)
+        }
+        .map_err(|source| EvalError::Setup {
             trial: i,
             seed: s,
             source,

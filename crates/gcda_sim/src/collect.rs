@@ -325,6 +325,41 @@ pub fn start_world(
     Ok(tasks::setup(task, subtask, seed, &cfg.task)?.world)
 }
 
+/// The world of `subtask` for `seed` after the simulated operator's own global motion: its
+/// expert runs from the start state until its next step would be a closed-loop correction (the
+/// reactive phase, [`tasks::Expert::reactive`]), and the world is returned as it stands then with
+/// the number of ticks taken. The `gcda run --expert-global` diagnostic starts the learned networks
+/// there, to measure the local action apart from the global network's plan. Refused
+/// ([`SimError::InvalidConfig`]) for a subtask whose expert has no reactive phase, and for one
+/// that ends before reaching it.
+pub fn world_after_expert_global(
+    task: TaskId,
+    subtask: SubtaskId,
+    seed: u64,
+    cfg: &CollectConfig,
+) -> Result<(World, usize), SimError> {
+    let mut setup = tasks::setup(task, subtask, seed, &cfg.task)?;
+    let refuse = |value: String| SimError::InvalidConfig {
+        field: "expert_global",
+        value,
+        expected: "a subtask whose operator ends its global motion with closed-loop corrections (pick-coin, grasp-neck)",
+    };
+    for t in 0..=cfg.task.max_ticks {
+        if setup.expert.reactive() {
+            return Ok((setup.world, t));
+        }
+        let cmd = setup.expert.step(&setup.world);
+        if cmd.done {
+            break;
+        }
+        tasks::teleop::step_or_hold(&mut setup.world, &cmd.targets)?;
+    }
+    Err(refuse(format!(
+        "{}: the operator finished without a reactive phase",
+        subtask.name()
+    )))
+}
+
 /// Pictures of a start scene: the raw stereo image with the operator's gaze and fovea drawn, and the
 /// global and foveated views the networks see.
 #[derive(Debug, Clone, PartialEq)]

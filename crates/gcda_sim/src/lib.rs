@@ -41,7 +41,7 @@ pub mod world;
 
 pub use collect::{
     CollectConfig, CollectReport, EpisodeOutcome, SceneViews, collect_episodes, collect_episodes_range,
-    collect_episodes_with, run_episode, scene_views, start_world,
+    collect_episodes_with, run_episode, scene_views, start_world, world_after_expert_global,
 };
 pub use error::SimError;
 pub use robot::{SharedSim, SimRobot};

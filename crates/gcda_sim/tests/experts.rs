@@ -333,3 +333,29 @@ fn a_wider_aim_leaves_the_hand_beside_the_coin_and_the_expert_still_picks_it() {
         gcda_sim::start_world(task, subtask, 5, &cfg).unwrap();
     }
 }
+
+#[test]
+fn the_operators_global_motion_ends_above_the_target_where_its_demonstration_turns_reactive() {
+    let cfg = no_images();
+    for i in 0..6 {
+        let seed = episode_seed(31, i);
+        let (world, ticks) =
+            gcda_sim::world_after_expert_global(TaskId::PickCoin, SubtaskId::PickCoin, seed, &cfg).unwrap();
+        let coin = gcda_sim::look_point(SubtaskId::PickCoin, &world).unwrap();
+        let hand = world.state().right.pose.position_m;
+        let (dx, dy, dz) = (hand[0] - coin.x, hand[1] - coin.y, hand[2] - coin.z);
+        // The default aim: within 6 mm per axis, 3.5-7 cm above the object.
+        assert!(dx.abs() < 0.0065 && dy.abs() < 0.0065, "seed {seed}: {dx} {dy}");
+        assert!((0.03..0.075).contains(&dz), "seed {seed}: {dz} m above");
+        // The same state as the demonstration of that scene at that tick.
+        let demo = run_episode(TaskId::PickCoin, SubtaskId::PickCoin, seed, &cfg).unwrap();
+        assert!(ticks > 0 && ticks < demo.episode.frames.len());
+        assert_eq!(demo.episode.frames[ticks].state, world.state(), "seed {seed}");
+    }
+    // GraspBanana's operator never turns reactive: refused, naming the option.
+    let e = gcda_sim::world_after_expert_global(TaskId::Banana, SubtaskId::GraspBanana, 5, &cfg)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("expert_global") && e.contains("grasp-banana"), "{e}");
+}

@@ -429,6 +429,7 @@ fn evaluate_cell(
                 trace: None,
                 record: None,
                 oracle_gaze: false,
+                expert_global: false,
                 success_detector: args.success_detector,
                 controller: ControllerConfig {
                     max_steps: args.max_steps,

@@ -277,6 +277,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             rrd: None,
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
+            expert_global: false,
             success_detector: false,
             controller: Default::default(),
             scene: Default::default(),

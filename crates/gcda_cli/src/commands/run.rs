@@ -64,6 +64,14 @@ pub struct RunArgs {
     /// measured this way are not the method's.
     #[arg(long)]
     pub oracle_gaze: bool,
+    /// Diagnostic: start every trial where the simulated operator's own global motion ends (its
+    /// approach to 3.5-7 cm above the target and within 6 mm of it per axis), so the learned
+    /// networks take over with the hand already in the fovea.
+    /// Measures the local action apart from the global network's plan (PickCoin and GraspNeck,
+    /// whose operators then correct in closed loop). Use it with `--atc-frames 1`, so the ATC's
+    /// first local frame hands over. Scores measured this way are not the method's.
+    #[arg(long)]
+    pub expert_global: bool,
     /// End a subtask as soon as the simulator's scorer counts it a success, as the paper's
     /// operator ended each trial once it had succeeded (the same for every method). Default: each
     /// subtask ends as Algorithm 1 ends it (trajectory end, gripper closed, NSC, time-out).
@@ -185,6 +193,9 @@ pub struct TrialOptions<'a> {
     /// Gaze from the simulator's eye tracker on the target instead of the gaze predictor
     /// ([`gcda_eval::oracle`]).
     pub oracle_gaze: bool,
+    /// Start each trial where the operator's global motion ends
+    /// ([`gcda_eval::TrialOptions::expert_global`]).
+    pub expert_global: bool,
     /// End a subtask once the simulator's scorer counts it a success
     /// ([`gcda_eval::TrialOptions::success_detector`]).
     pub success_detector: bool,
@@ -229,6 +240,7 @@ pub fn closed_loop_trials(
             trace: options.trace,
             record: options.record,
             oracle_gaze: options.oracle_gaze,
+            expert_global: options.expert_global,
             success_detector: options.success_detector,
             controller: ControllerConfig {
                 max_steps: options.max_steps,
@@ -290,6 +302,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             rrd: args.rrd.as_deref(),
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
+            expert_global: args.expert_global,
             success_detector: args.success_detector,
             controller: args.controller,
             scene: args.scene,
