@@ -473,6 +473,7 @@ fn coin_trials<'a>() -> TrialOptions<'a> {
         max_steps: 12,
         oracle_gaze: false,
         expert_global: false,
+        exact_gaze: false,
         success_detector: false,
         controller: Default::default(),
         scene: Default::default(),

@@ -256,6 +256,19 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--object memory-card", "`banana` does not read it"],
         ),
         (
+            [
+                "run",
+                "--task",
+                "pick-coin",
+                "--models",
+                "run",
+                "--sim",
+                "--exact-gaze",
+            ]
+            .to_vec(),
+            &["--exact-gaze", "--oracle-gaze"],
+        ),
+        (
             [&banana_collect("grasp-banana")[..], &["--case", "from-left"]].concat(),
             &["--case", "`grasp-banana` has no hard-to-reach cases"],
         ),

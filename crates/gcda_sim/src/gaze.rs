@@ -58,6 +58,22 @@ impl Default for EyeTrackerConfig {
     }
 }
 
+impl EyeTrackerConfig {
+    /// A tracker without noise: every sample is the attended point's projection (no fixation
+    /// offset, jitter, micro-saccades or drop-outs; saccades keep their lag). No person looks this
+    /// way; `gcda run --oracle-gaze --exact-gaze` uses it to ask what a gaze exactly on the target
+    /// (a predictor of the operator's mean fixation) would give the action networks.
+    pub fn exact() -> Self {
+        Self {
+            jitter_frac: 0.0,
+            fixation_offset_frac: 0.0,
+            microsaccade_prob: 0.0,
+            dropout_prob: 0.0,
+            ..Self::default()
+        }
+    }
+}
+
 /// The eye tracker of one episode.
 #[derive(Debug, Clone)]
 pub struct EyeTracker {
@@ -222,5 +238,24 @@ mod tests {
         // each other than to the target (independent offsets would be ~1.4x farther apart).
         let step = samples.windows(2).map(|w| w[0].error_px(&w[1])).sum::<f32>() / (samples.len() - 1) as f32;
         assert!(step < 0.75 * mean, "step {step} px vs offset {mean} px");
+    }
+
+    #[test]
+    fn the_exact_tracker_samples_the_target_projection() {
+        let rig = StereoRig::new(&CameraMount::PAPER, &VisionPreset::PAPER);
+        let target = Vector::new(0.0, 0.1, 0.0);
+        let truth = rig.project_gaze(target).unwrap();
+        let mut exact = EyeTracker::new(EyeTrackerConfig::exact(), 11);
+        exact.start_at(target);
+        for _ in 0..200 {
+            assert!(exact.sample(&rig, target).error_px(&truth) < 1e-3);
+        }
+        // The default tracker is not: the difference is its noise.
+        let mut noisy = EyeTracker::new(EyeTrackerConfig::default(), 11);
+        noisy.start_at(target);
+        let worst = (0..200)
+            .map(|_| noisy.sample(&rig, target).error_px(&truth))
+            .fold(0.0, f32::max);
+        assert!(worst > 5.0, "{worst} px");
     }
 }

@@ -278,6 +278,7 @@ pub fn run(args: &QuickstartArgs) -> anyhow::Result<ExitCode> {
             max_steps: ControllerConfig::for_preset(preset).max_steps,
             oracle_gaze: false,
             expert_global: false,
+            exact_gaze: false,
             success_detector: false,
             controller: Default::default(),
             scene: Default::default(),

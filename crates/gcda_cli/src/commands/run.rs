@@ -72,6 +72,12 @@ pub struct RunArgs {
     /// first local frame hands over. Scores measured this way are not the method's.
     #[arg(long)]
     pub expert_global: bool,
+    /// Diagnostic, with `--oracle-gaze`: the eye tracker without its fixation offset and jitter,
+    /// so the gaze is the target's own projection and the fovea is centred on it (what a
+    /// predictor of the operator's mean fixation would give). The networks were trained on foveae
+    /// centred on the recorded, offset gaze.
+    #[arg(long, requires = "oracle_gaze")]
+    pub exact_gaze: bool,
     /// End a subtask as soon as the simulator's scorer counts it a success, as the paper's
     /// operator ended each trial once it had succeeded (the same for every method). Default: each
     /// subtask ends as Algorithm 1 ends it (trajectory end, gripper closed, NSC, time-out).
@@ -196,6 +202,8 @@ pub struct TrialOptions<'a> {
     /// Start each trial where the operator's global motion ends
     /// ([`gcda_eval::TrialOptions::expert_global`]).
     pub expert_global: bool,
+    /// The oracle's eye tracker without noise ([`gcda_sim::gaze::EyeTrackerConfig::exact`]).
+    pub exact_gaze: bool,
     /// End a subtask once the simulator's scorer counts it a success
     /// ([`gcda_eval::TrialOptions::success_detector`]).
     pub success_detector: bool,
@@ -219,6 +227,9 @@ pub fn closed_loop_trials(
     options.scene.check(task)?;
     let mut scene = CollectConfig::new(options.preset);
     options.scene.apply(&mut scene);
+    if options.exact_gaze {
+        scene.eye = gcda_sim::gaze::EyeTrackerConfig::exact();
+    }
     let mut rrd = options
         .rrd
         .map(|path| RrdWriter::create(path, options.preset))
@@ -303,6 +314,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             max_steps: args.max_steps,
             oracle_gaze: args.oracle_gaze,
             expert_global: args.expert_global,
+            exact_gaze: args.exact_gaze,
             success_detector: args.success_detector,
             controller: args.controller,
             scene: args.scene,
