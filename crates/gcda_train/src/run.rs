@@ -100,8 +100,7 @@ impl std::str::FromStr for NetworkKind {
 /// at the first frame and 9.0 over all frames. The PyTorch twin agrees (19.0 against 12.2 px).
 pub const GAZE_GLOBAL_SHARE: f32 = 0.5;
 
-/// The largest [`TrainOptions::gaze_global_share`], [`TrainOptions::global_plan_share`] and
-/// [`TrainOptions::local_beside_share`] (at a
+/// The largest [`TrainOptions::gaze_global_share`] and [`TrainOptions::local_beside_share`] (at a
 /// share near 1 the repeated frames would be repeated without bound).
 pub const MAX_REPEAT_SHARE: f32 = 0.9;
 
@@ -287,13 +286,6 @@ pub struct TrainOptions {
     /// learns to look at the hand, which at the first frame, where the global network plans, is
     /// far from the target ([`GAZE_GLOBAL_SHARE`]).
     pub gaze_global_share: f32,
-    /// Share of the global-action network's training frames drawn from the global phase (frames
-    /// labelled global), reached by repeating those frames; 0 (the default, the paper) trains on
-    /// every frame once. Why: Algorithm 1 plans the trajectory on a global frame (the first one,
-    /// where the hand is far from the target), but in a PickCoin demonstration ~3.5 of ~26 frames
-    /// are global (360 of 9,360 are first frames), so the goal is learned mostly where the hand
-    /// already sits at it.
-    pub global_plan_share: f32,
     /// Share of the reactive local-action network's training frames whose acting hand is more
     /// than 10 mm beside (horizontally) its goal, reached by repeating them; 0 (the default, the
     /// paper) trains on every frame once. Why: once a demonstrator's hand is over its target it
@@ -341,7 +333,6 @@ impl TrainOptions {
             augment: AugmentConfig::default(),
             gaze_keypoint_loss: gcda_policy::gaze::KEYPOINT_LOSS_WEIGHT,
             gaze_global_share: GAZE_GLOBAL_SHARE,
-            global_plan_share: 0.0,
             local_beside_share: 0.0,
             local_force_torque: false,
         }
@@ -392,9 +383,6 @@ pub struct TrainConfig {
     /// [`TrainOptions::gaze_global_share`] (manifests without it: 0, every frame once).
     #[serde(default)]
     pub gaze_global_share: f32,
-    /// [`TrainOptions::global_plan_share`] (manifests without it: 0, every frame once).
-    #[serde(default)]
-    pub global_plan_share: f32,
     /// [`TrainOptions::local_beside_share`] (manifests without it: 0, every frame once).
     #[serde(default)]
     pub local_beside_share: f32,
@@ -562,7 +550,6 @@ pub fn check_options(opts: &TrainOptions) -> Result<()> {
     }
     for (field, share) in [
         ("gaze_global_share", opts.gaze_global_share),
-        ("global_plan_share", opts.global_plan_share),
         ("local_beside_share", opts.local_beside_share),
     ] {
         if !(0.0..=MAX_REPEAT_SHARE).contains(&share) {
@@ -744,7 +731,6 @@ pub fn train(opts: &TrainOptions) -> Result<TrainSummary> {
         trajectory_statistics: opts.trajectory_statistics,
         gripper_action: opts.gripper_action,
         gaze_global_share: opts.gaze_global_share,
-        global_plan_share: opts.global_plan_share,
         local_beside_share: opts.local_beside_share,
     };
     let run = open_run(opts, &config, &planned, &norms)?;
@@ -1190,11 +1176,6 @@ impl Planner<'_> {
         cfg.image_wh = self.image_wh("global-action network image", cfg.image_wh, wh)?;
         cfg.optim = self.optim(cfg.optim, NetworkKind::Global);
         let (train, val) = self.both(&|i| (data.remaining(i) > 0).then_some(0));
-        let train = with_share(
-            train,
-            |it| data.samples[it.index].label == ActionTypeLabel::Global,
-            self.opts.global_plan_share,
-        );
         let max_len = cfg.max_len;
         Ok(Planned {
             name: "global".into(),

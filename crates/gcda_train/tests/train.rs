@@ -300,26 +300,6 @@ fn the_gaze_predictor_sees_the_global_phase_at_its_share() {
 }
 
 #[test]
-fn the_global_network_sees_the_global_phase_at_its_share() {
-    let tmp = tempfile::tempdir().unwrap();
-    let steps = |share: f32, name: &str| {
-        steps_with(&tmp.path().join(name), NetworkKind::Global, |o| {
-            o.global_plan_share = share
-        })
-    };
-    // GraspNeck's fixture: the local phase is most of each episode.
-    let (once, shared) = (steps(0.0, "once"), steps(0.5, "shared"));
-    assert!(shared > once, "{shared} steps at share 0.5, {once} at 0");
-    let mut o = options(&tmp.path().join("bad"), &[NetworkKind::Global], 1);
-    o.global_plan_share = 0.95;
-    let e = train(&o).unwrap_err().to_string();
-    assert!(
-        e.contains("global_plan_share") && e.contains("not a share"),
-        "{e}"
-    );
-}
-
-#[test]
 fn the_local_network_sees_its_corrections_at_their_share() {
     let tmp = tempfile::tempdir().unwrap();
     let steps = |share: f32, name: &str| {

@@ -93,7 +93,7 @@ pub fn parse_probability(s: &str) -> Result<f32, String> {
     parse_f32_in(s, 0.0..=1.0, "a probability in [0, 1]")
 }
 
-/// Value parser of `--gaze-global-share`, `--global-plan-share` and `--local-beside-share`: a share in
+/// Value parser of `--gaze-global-share` and `--local-beside-share`: a share in
 /// [0, [`gcda_train::MAX_REPEAT_SHARE`]] (a share of 1 would repeat frames without end).
 pub fn parse_share(s: &str) -> Result<f32, String> {
     let max = gcda_train::MAX_REPEAT_SHARE;

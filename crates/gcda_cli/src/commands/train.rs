@@ -132,12 +132,6 @@ pub struct TrainArgs {
     /// at the first frame, where the global network plans, is far from the target.
     #[arg(long, default_value_t = gcda_train::GAZE_GLOBAL_SHARE, value_parser = super::parse_share, allow_negative_numbers = true)]
     pub gaze_global_share: f32,
-    /// Share of the global-action network's training frames drawn from the global phase (the hand
-    /// not yet in the fovea), reached by repeating them; 0 (the paper) trains on every frame once.
-    /// The trajectory is planned on a global frame, while most frames of a G->L demonstration
-    /// show the hand already at its target (PickCoin: ~3.5 of ~26 frames are global).
-    #[arg(long, default_value_t = 0.0, value_parser = super::parse_share, allow_negative_numbers = true)]
-    pub global_plan_share: f32,
     /// Share of the reactive local-action network's training frames whose hand is more than 10 mm
     /// beside its goal, reached by repeating them; 0 (the paper) trains on every frame once. Once a
     /// demonstrator's hand is over its target it only descends, closes and lifts, so most local
@@ -225,7 +219,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         },
         gaze_keypoint_loss: args.gaze_keypoint_loss,
         gaze_global_share: args.gaze_global_share,
-        global_plan_share: args.global_plan_share,
         local_beside_share: args.local_beside_share,
         local_force_torque: args.local_force_torque,
     };
