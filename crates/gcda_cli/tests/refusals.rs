@@ -256,16 +256,7 @@ fn options_that_cannot_mean_anything_are_refused() {
             &["--object memory-card", "`banana` does not read it"],
         ),
         (
-            [
-                "run",
-                "--task",
-                "pick-coin",
-                "--models",
-                "run",
-                "--sim",
-                "--exact-gaze",
-            ]
-            .to_vec(),
+            [&run[..], &["--exact-gaze"]].concat(),
             &["--exact-gaze", "--oracle-gaze"],
         ),
         (

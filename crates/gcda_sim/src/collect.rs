@@ -339,11 +339,6 @@ pub fn world_after_expert_global(
     cfg: &CollectConfig,
 ) -> Result<(World, usize), SimError> {
     let mut setup = tasks::setup(task, subtask, seed, &cfg.task)?;
-    let refuse = |value: String| SimError::InvalidConfig {
-        field: "expert_global",
-        value,
-        expected: "a subtask whose operator ends its global motion with closed-loop corrections (pick-coin, grasp-neck)",
-    };
     for t in 0..=cfg.task.max_ticks {
         if setup.expert.reactive() {
             return Ok((setup.world, t));
@@ -354,10 +349,14 @@ pub fn world_after_expert_global(
         }
         tasks::teleop::step_or_hold(&mut setup.world, &cmd.targets)?;
     }
-    Err(refuse(format!(
-        "{}: the operator finished without a reactive phase",
-        subtask.name()
-    )))
+    Err(SimError::InvalidConfig {
+        field: "expert_global",
+        value: format!(
+            "{}: the operator finished without a reactive phase",
+            subtask.name()
+        ),
+        expected: "a subtask whose operator ends its global motion with closed-loop corrections (pick-coin, grasp-neck)",
+    })
 }
 
 /// Pictures of a start scene: the raw stereo image with the operator's gaze and fovea drawn, and the
